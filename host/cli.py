@@ -1,0 +1,137 @@
+"""The ``impctl`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+
+class UsageError(Exception):
+    """Bad input from the user: reported as one line naming what is wrong."""
+
+
+def parse_floats(text: str, what: str, count: int | None = None) -> list[float]:
+    """Comma-separated floats, with an error that names the flag."""
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise UsageError(f"{what}: expected comma-separated numbers, got {text!r}") from None
+    if count is not None and len(vals) != count:
+        raise UsageError(f"{what}: expected {count} values, got {len(vals)}")
+    if not all(np.isfinite(vals)):
+        raise UsageError(f"{what}: values must be finite, got {text!r}")
+    return vals
+
+
+def cmd_mobility(args: argparse.Namespace) -> int:
+    from impctl.reference import mobility
+
+    lengths = parse_floats(args.lengths, "--lengths")
+    q = parse_floats(args.q, "--q", len(lengths))
+    if any(v <= 0 for v in lengths):
+        raise UsageError("--lengths: every link length must be > 0 m")
+    if args.density <= 0:
+        raise UsageError("--density: must be > 0 kg/m")
+    w = mobility.planar_mobility(np.array(lengths), args.density, np.array(q))
+    g = mobility.gyration(w)
+    result = {
+        "W": w.tolist(),
+        "eigenvalues": g.eigenvalues.tolist(),
+        "eigenvectors": g.eigenvectors.T.tolist(),
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print("W (1/kg):")
+        for row in w:
+            print("  " + "  ".join(f"{v:+.6f}" for v in row))
+        for val, vec in zip(g.eigenvalues, g.eigenvectors.T, strict=True):
+            mass = 1 / val if val > 0 else float("inf")
+            print(f"  λ = {val:.6f} 1/kg (apparent mass {mass:.3f} kg) along {np.round(vec, 4)}")
+    return 0
+
+
+def cmd_figure(args: argparse.Namespace) -> int:
+    from impctl.host import figures
+
+    out = Path(args.out)
+    paths = {1: figures.figure1, 2: figures.figure2}[args.number](out)
+    for p in paths:
+        print(p)
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from impctl.host import experiments
+
+    report = experiments.run(args)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(experiments.format_report(report))
+    return 0
+
+
+def positive(kind: type, name: str, lo: float = 0.0, hi: float = float("inf")):
+    """An argparse type that checks lo < value ≤ hi and names the flag in its error."""
+
+    def conv(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: not a number: {text!r}") from None
+        if not (lo < v <= hi):
+            raise argparse.ArgumentTypeError(f"{name}: {v} out of range ({lo}, {hi}]")
+        return v
+
+    return conv
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="impctl", description="Hogan's impedance controller on emulated Z-80 axis boards."
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+
+    m = sub.add_parser("mobility", help="end-point mobility W = J M⁻¹ Jᵀ of a planar arm of rods")
+    m.add_argument("--lengths", default="1,2,3", help="link lengths, m")
+    m.add_argument("--density", type=float, default=1.0, help="linear density, kg/m")
+    m.add_argument("--q", required=True, help="relative joint angles, rad")
+    m.add_argument("--json", action="store_true")
+    m.set_defaults(func=cmd_mobility)
+
+    f = sub.add_parser("figure", help="reproduce one of the paper's figures as PNG")
+    f.add_argument("number", type=int, choices=[1, 2])
+    f.add_argument("--out", default="out", help="output folder")
+    f.set_defaults(func=cmd_figure)
+
+    r = sub.add_parser("run", help="run one of the paper's experiments closed-loop")
+    r.add_argument("scenario", choices=["figure3", "contact", "free"])
+    r.add_argument("--rate", type=positive(float, "--rate", 0, 2000), default=200.0,
+                   help="control rate, Hz")
+    r.add_argument("--duration", type=positive(float, "--duration", 0, 600), default=None,
+                   help="simulated seconds (default: the scenario's)")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--out", default=None, help="folder for trajectory and plots")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=cmd_run)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except UsageError as e:
+        print(f"impctl {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

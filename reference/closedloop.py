@@ -1,0 +1,136 @@
+"""The float closed loop: the float law driving the float plant (the float twin of the rig).
+
+Each control period (1/rate s) the law samples (q, q̇), computes τ = Jᵀ ΣF + g(q), saturates it
+and holds it while the plant integrates. The supervisor senses the invader every
+1/sense_rate s and moves the obstacle hill over the sensed position.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import spherical
+from .impedance import saturate_torque
+from .params import DEFAULT_ARM, ArmParams
+from .plant import Plant, joints_for
+from .scenarios import Scenario
+
+Array = np.ndarray
+
+
+@dataclass
+class Trajectory:
+    """Samples of a closed-loop run, one row per control tick."""
+
+    t: list[float] = field(default_factory=list)
+    q: list[Array] = field(default_factory=list)
+    qd: list[Array] = field(default_factory=list)
+    x: list[Array] = field(default_factory=list)
+    tau: list[Array] = field(default_factory=list)
+    invader: list[Array | None] = field(default_factory=list)
+    contact_force: list[Array] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, Array]:
+        return {
+            "t": np.array(self.t),
+            "q": np.array(self.q),
+            "qd": np.array(self.qd),
+            "x": np.array(self.x),
+            "tau": np.array(self.tau),
+            "contact_force": np.array(self.contact_force),
+        }
+
+
+def clearance(scenario: Scenario, x: Array, invader_pos: Array | None) -> float:
+    """Surface-to-surface distance between effector and invader, m (inf without an invader)."""
+    if invader_pos is None or scenario.invader is None:
+        return float("inf")
+    gap = float(np.linalg.norm(x - invader_pos))
+    return gap - scenario.invader.radius - scenario.effector_radius
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Figures of merit of a run."""
+
+    final_error_m: float
+    min_clearance_m: float
+    collisions: int
+    time_to_target_s: float | None
+    contact_force_n: float
+    expected_force_n: float
+
+    @property
+    def force_error(self) -> float:
+        if self.expected_force_n == 0.0:
+            return 0.0
+        return abs(self.contact_force_n - self.expected_force_n) / self.expected_force_n
+
+
+def summarize(scenario: Scenario, traj: Trajectory, tolerance_m: float = 0.005) -> Summary:
+    """Final error, clearance, collisions (ticks in contact with the invader), contact force."""
+    xs = np.array(traj.x)
+    x0 = scenario.equilibrium_at(traj.t[-1])
+    err = np.linalg.norm(xs - x0, axis=1)
+    clear = [clearance(scenario, x, inv) for x, inv in zip(xs, traj.invader, strict=True)]
+    collisions = int(sum(1 for c in clear if c < 0.0))
+    t_target = None
+    if scenario.wall is None:
+        last_move = max((when for when, _ in scenario.moves), default=0.0)
+        outside = np.nonzero((err > tolerance_m) | (np.array(traj.t) < last_move))[0]
+        if len(outside) == 0:
+            t_target = traj.t[0]
+        elif outside[-1] + 1 < len(traj.t):
+            t_target = traj.t[outside[-1] + 1]
+    contact_n = expected_n = 0.0
+    if scenario.wall is not None:
+        tail = max(1, len(traj.t) // 10)
+        n = np.asarray(scenario.wall.normal, float)
+        contact_n = float(np.mean([f @ n for f in traj.contact_force[-tail:]]))
+        # K·penetration: the spring's pull along the normal with the end point held on the
+        # wall's surface while X0 lies ``depth`` inside the wall; the wall pushes back as much.
+        depth = scenario.wall.penetration(x0)
+        expected_n = float(n @ np.asarray(scenario.command.k, float) @ n * depth)
+    return Summary(
+        final_error_m=float(err[-1]),
+        min_clearance_m=float(min(clear)) if clear else float("inf"),
+        collisions=collisions,
+        time_to_target_s=t_target,
+        contact_force_n=contact_n,
+        expected_force_n=expected_n,
+    )
+
+
+def run_float(
+    scenario: Scenario,
+    rate_hz: float = 200.0,
+    duration_s: float | None = None,
+    arm: ArmParams = DEFAULT_ARM,
+    step_s: float = 0.5e-3,
+) -> Trajectory:
+    """Run the float law on the float plant for the scenario."""
+    duration = scenario.duration_s if duration_s is None else duration_s
+    plant = Plant(arm=arm, wall=scenario.wall, step_s=step_s, q=joints_for(scenario.start, arm))
+    dt = 1.0 / rate_hz
+    ticks = round(duration * rate_hz)
+    sense_every = max(1, round(rate_hz / scenario.sense_rate_hz))
+    sensed = None
+    traj = Trajectory()
+    for k in range(ticks):
+        t = k * dt
+        inv = scenario.invader.position(t) if scenario.invader is not None else None
+        if inv is not None and k % sense_every == 0:
+            sensed = inv
+        command = scenario.command_for(t, sensed)
+        tau = saturate_torque(command.impedance(arm).torque(plant.q, plant.qd), arm)
+        traj.t.append(t)
+        traj.q.append(plant.q.copy())
+        traj.qd.append(plant.qd.copy())
+        traj.x.append(spherical.forward(plant.q, arm))
+        traj.tau.append(tau)
+        traj.invader.append(inv)
+        traj.contact_force.append(plant.external_force(plant.q, plant.qd))
+        plant.advance(tau, dt)
+    return traj

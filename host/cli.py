@@ -77,6 +77,38 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_build(args: argparse.Namespace) -> int:
+    from impctl.firmware.assembler import AsmError
+    from impctl.host import bringup
+
+    try:
+        r = bringup.build_outputs(Path(args.out), args.firmware)
+    except AsmError as e:
+        print(str(e), file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(r, indent=2))
+    else:
+        print(f"{r['firmware']}: {r['size_bytes']} bytes of ROM, {r['symbols']} symbols, "
+              f"{r['routines']} routines")
+        for kind, path in r["outputs"].items():
+            print(f"  {kind:<5} {path}")
+    return 0
+
+
+def cmd_board(args: argparse.Namespace) -> int:
+    from impctl.host import bringup
+
+    r = bringup.run_board(args.ticks, args.rate, args.core, node_id=args.node,
+                          clock_hz=args.clock)
+    if args.json:
+        r = {k: v for k, v in r.items() if k != "routine_detail"}
+        print(json.dumps(r, indent=2))
+    else:
+        print(bringup.format_board(r))
+    return 0
+
+
 def positive(kind: type, name: str, lo: float = 0.0, hi: float = float("inf")):
     """An argparse type that checks lo < value ≤ hi and names the flag in its error."""
 
@@ -109,6 +141,24 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("number", type=int, choices=[1, 2])
     f.add_argument("--out", default="out", help="output folder")
     f.set_defaults(func=cmd_figure)
+
+    b = sub.add_parser("build", help="assemble a firmware: .bin, .hex, .lst, .sym, .sym.json")
+    b.add_argument("--out", default="build", help="output folder")
+    b.add_argument("--firmware", default="bringup", choices=["bringup"])
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_build)
+
+    bd = sub.add_parser("board", help="run one axis board with the bring-up firmware")
+    bd.add_argument("--ticks", type=positive(int, "--ticks", 0, 10_000_000), default=1000)
+    bd.add_argument("--rate", type=positive(float, "--rate", 0, 20_000), default=200.0,
+                    help="control rate, Hz")
+    bd.add_argument("--clock", type=positive(int, "--clock", 100_000, 50_000_000),
+                    default=2_000_000, help="CPU clock, Hz")
+    bd.add_argument("--core", choices=["z80", "z80-python"], default="z80")
+    bd.add_argument("--node", type=positive(int, "--node", 0, 3), default=1,
+                    help="node-ID jumper setting (1..3)")
+    bd.add_argument("--json", action="store_true")
+    bd.set_defaults(func=cmd_board)
 
     r = sub.add_parser("run", help="run one of the paper's experiments closed-loop")
     r.add_argument("scenario", choices=["figure3", "contact", "free"])

@@ -1,0 +1,291 @@
+"""One axis board: a Z-80 with ROM and RAM, a control-rate timer, an encoder, a 12-bit DAC,
+node-ID jumpers, a watchdog, a CAN controller, and a tick-done port.
+
+The board advances in T-states. Devices raise their events at exact T-state times; the CPU runs
+to the next event and is interrupted (IM 2, daisy-chain priority timer > CAN RX > CAN TX) at the
+first instruction boundary where it accepts. Per tick it records the busy T-states: from the
+start of the timer interrupt's acceptance to the end of the write to ``PORT_TICK_DONE``, less any
+halted T-states in between.
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import can
+from impctl.firmware import hardware as hw
+from impctl.protocol.bustiming import frame_bits
+
+from .can_controller import CanController
+from .cores import CORES, Core
+
+P = hw.PORTS
+
+
+@dataclass
+class TickRecord:
+    index: int
+    edge_t: int
+    accept_t: int
+    done_t: int | None = None
+    busy_t: int | None = None
+    overrun: bool = False
+
+
+@dataclass
+class Fault:
+    t: int
+    kind: str
+    detail: str
+
+
+@dataclass(frozen=True)
+class BoardConfig:
+    node_id: int = 1
+    clock_hz: int = hw.CLOCK_HZ
+    rate_hz: float = 200.0
+    core: str = "z80"
+    bitrate: int = 1_000_000
+    watchdog_periods: float = 2.0
+    """The watchdog bites when no kick came for this many tick periods."""
+    watchdog_resets: bool = True
+    rx_fifo_depth: int = hw.CAN_RX_FIFO_DEPTH
+
+    @property
+    def budget_t(self) -> int:
+        """T-states per control tick."""
+        return round(self.clock_hz / self.rate_hz)
+
+
+@dataclass
+class Board:
+    rom: bytes
+    config: BoardConfig = field(default_factory=BoardConfig)
+    on_transmit: Callable[[can.Message, int], None] | None = None
+    """Called with each frame the firmware sends and the T-state its transmission starts."""
+
+    def __post_init__(self) -> None:
+        if len(self.rom) > hw.ROM_SIZE:
+            raise ValueError(f"ROM image of {len(self.rom)} bytes exceeds {hw.ROM_SIZE}")
+        rom = self.rom + bytes([0xFF]) * (hw.ROM_SIZE - len(self.rom))
+        self.can = CanController(depth=self.config.rx_fifo_depth)
+        self.encoder = 0
+        self._enc_latch = 0
+        self._dac_lo = 0
+        self.dac = 0x800
+        self.dac_writes = 0
+        self.dac_history: list[tuple[int, int]] = []
+        self.ticks: list[TickRecord] = []
+        self.faults: list[Fault] = []
+        self.overruns = 0
+        self.resets = 0
+        self.last_kick = 0
+        self.sent: list[tuple[int, can.Message]] = []
+        self._arrivals: list[tuple[int, int, can.Message]] = []
+        self._seq = 0
+        self._timer_pending = False
+        self._open: TickRecord | None = None
+        self._done = False
+        self._tx_irq_armed = False
+        self._next_edge = self.config.budget_t
+        core_cls = CORES.get(self.config.core)
+        if core_cls is None:
+            raise ValueError(f"unknown core {self.config.core!r}: choose from {sorted(CORES)}")
+        self.core: Core = core_cls(rom, None, self._bad_write, self._writable, self._in,
+                                   self._out)
+
+    # -- memory ----------------------------------------------------------------------------
+    @staticmethod
+    def _writable(addr: int) -> bool:
+        return hw.RAM_START <= addr < hw.RAM_START + hw.RAM_SIZE
+
+    def _bad_write(self, addr: int, value: int) -> None:
+        kind = "rom_write" if addr < hw.ROM_START + hw.ROM_SIZE else "unmapped_write"
+        self._fault(kind, f"write of {value:#04x} to {addr:#06x} at pc≈{self.core.pc:#06x}")
+
+    def _fault(self, kind: str, detail: str) -> None:
+        self.faults.append(Fault(self.core.t, kind, detail))
+
+    def read_ram(self, addr: int, n: int = 1) -> bytes:
+        return bytes(self.core.read(a) for a in range(addr, addr + n))
+
+    # -- I/O -------------------------------------------------------------------------------
+    def _in(self, port: int) -> int:
+        if port == P["PORT_ENC_LO"]:
+            self._enc_latch = self.encoder & 0xFFFF
+            return self._enc_latch & 0xFF
+        if port == P["PORT_ENC_HI"]:
+            return self._enc_latch >> 8
+        if port == P["PORT_NODE_ID"]:
+            return self.config.node_id
+        if port == P["PORT_CAN_STATUS"]:
+            return self.can.status(self.core.io_time())
+        if port == P["PORT_CAN_RX_COUNT"]:
+            return len(self.can.fifo)
+        if port == P["PORT_CAN_RX_LOST"]:
+            return min(self.can.lost, 255)
+        if P["PORT_CAN_RX_IDH"] <= port <= P["PORT_CAN_RX_DLC"]:
+            return self.can.read_rx(port - P["PORT_CAN_RX_IDH"])
+        if P["PORT_CAN_RX_DATA"] <= port < P["PORT_CAN_RX_DATA"] + 8:
+            return self.can.read_rx(8 + port - P["PORT_CAN_RX_DATA"])
+        return 0xFF
+
+    def _out(self, port: int, value: int) -> None:
+        t = self.core.io_time()
+        if port == P["PORT_DAC_LO"]:
+            self._dac_lo = value
+        elif port == P["PORT_DAC_HI"]:
+            self.dac = ((value & 0x0F) << 8) | self._dac_lo
+            self.dac_writes += 1
+            self.dac_history.append((t, self.dac))
+        elif port == P["PORT_WDT"]:
+            self.last_kick = t
+        elif port == P["PORT_TICK_DONE"]:
+            self._done = True
+            self.core.request_stop()
+        elif port == P["PORT_CAN_CMD"]:
+            self._can_cmd(value)
+        elif port == P["PORT_CAN_IE"]:
+            self.can.ie = value
+        elif port == P["PORT_CAN_TX_IDH"]:
+            self.can.tx_id = ((value & 0x07) << 8) | (self.can.tx_id & 0xFF)
+        elif port == P["PORT_CAN_TX_IDL"]:
+            self.can.tx_id = (self.can.tx_id & 0x700) | value
+        elif port == P["PORT_CAN_TX_DLC"]:
+            self.can.tx_dlc = value
+        elif P["PORT_CAN_TX_DATA"] <= port < P["PORT_CAN_TX_DATA"] + 8:
+            self.can.tx_data[port - P["PORT_CAN_TX_DATA"]] = value
+
+    def _can_cmd(self, value: int) -> None:
+        bits = hw.CAN_BITS
+        if value & bits["CAN_CMD_RX_POP"] and self.can.fifo:
+            self.can.fifo.popleft()
+        if value & bits["CAN_CMD_CLR_OVERFLOW"]:
+            self.can.overflow = False
+        if value & bits["CAN_CMD_TX_SEND"]:
+            t = self.core.io_time()
+            if t < self.can.tx_busy_until:
+                self._fault("tx_overrun", "TX_SEND while the TX buffer was busy")
+                return
+            msg = self.can.tx_message()
+            msg.timestamp = t / self.config.clock_hz
+            bits_on_wire = frame_bits(msg.arbitration_id, bytes(msg.data))
+            self.can.tx_busy_until = t + -(-bits_on_wire * self.config.clock_hz
+                                           // self.config.bitrate)
+            self._tx_irq_armed = True
+            self.sent.append((t, msg))
+            if self.on_transmit is not None:
+                self.on_transmit(msg, t)
+
+    # -- the bus side ----------------------------------------------------------------------
+    def deliver(self, msg: can.Message, at_t: int | None = None) -> None:
+        """A frame reaches this node's controller at T-state ``at_t`` (default: now)."""
+        at = self.core.t if at_t is None else max(at_t, 0)
+        self._seq += 1
+        bisect.insort(self._arrivals, (at, self._seq, msg), key=lambda e: (e[0], e[1]))
+
+    # -- time ------------------------------------------------------------------------------
+    @property
+    def t(self) -> int:
+        return self.core.t
+
+    def _service(self) -> None:
+        t = self.core.t
+        while self._arrivals and self._arrivals[0][0] <= t:
+            _, _, msg = self._arrivals.pop(0)
+            self.can.accept(msg)
+        if self._tx_irq_armed and t >= self.can.tx_busy_until:
+            self._tx_irq_armed = False
+            if self.can.ie & hw.CAN_BITS["CAN_IE_TX"]:
+                self.can.tx_done_pending = True
+        while t >= self._next_edge:
+            self._timer_edge(self._next_edge)
+            self._next_edge += self.config.budget_t
+
+    def _timer_edge(self, edge: int) -> None:
+        if self._open is not None or self._timer_pending:
+            self.overruns += 1
+            if self._open is not None:
+                self._open.overrun = True
+        self._timer_pending = True
+        period = self.config.budget_t * self.config.watchdog_periods
+        if edge - self.last_kick > period:
+            self._fault("watchdog", f"no kick for {edge - self.last_kick} T")
+            self.last_kick = edge
+            if self.config.watchdog_resets:
+                self.reset()
+
+    def reset(self) -> None:
+        """Board reset: CPU and CAN controller; RAM keeps its contents (as static RAM does)."""
+        self.resets += 1
+        self.core.reset()
+        self.can.reset()
+        self._timer_pending = False
+        self._open = None
+        self._done = False
+
+    def _pending_vector(self) -> int | None:
+        if self._timer_pending:
+            return hw.VECTORS["VEC_TIMER"]
+        if self.can.rx_irq():
+            return hw.VECTORS["VEC_CAN_RX"]
+        if self.can.tx_done_pending:
+            return hw.VECTORS["VEC_CAN_TX"]
+        return None
+
+    def _try_interrupt(self) -> bool:
+        vec = self._pending_vector()
+        if vec is None or not self.core.accepts():
+            return False
+        t0 = self.core.t
+        halted0 = self.core.halted_now
+        if self.core.trace is not None:  # let a profiler see the boundary being interrupted
+            self.core.trace(self.core.pc, self.core.sp)
+        if not self.core.accept_interrupt(vec):
+            return False
+        if vec == hw.VECTORS["VEC_TIMER"]:
+            self._timer_pending = False
+            self._open = TickRecord(len(self.ticks), self._next_edge - self.config.budget_t, t0)
+            self._open_halted = halted0
+            self.ticks.append(self._open)
+        elif vec == hw.VECTORS["VEC_CAN_TX"]:
+            self.can.tx_done_pending = False
+        return True
+
+    def run_until(self, t_end: int) -> None:
+        """Advance the board to T-state ``t_end`` (it may end a few T-states past it, at the
+        first instruction boundary)."""
+        core = self.core
+        while core.t < t_end:
+            self._service()
+            if self._try_interrupt():
+                continue
+            nxt = min(self._next_edge, t_end)
+            if self._arrivals:
+                nxt = min(nxt, self._arrivals[0][0])
+            if self._tx_irq_armed:
+                nxt = min(nxt, self.can.tx_busy_until)
+            if self._pending_vector() is not None:
+                nxt = core.t  # interrupts are held off: go one instruction at a time
+            core.run_until(nxt)
+            if self._done:
+                self._done = False
+                if self._open is not None:
+                    rec = self._open
+                    rec.done_t = core.t
+                    rec.busy_t = core.t - rec.accept_t - (core.halted_now - self._open_halted)
+                    self._open = None
+        self._service()
+
+    def run_ticks(self, n: int) -> None:
+        self.run_until(self.core.t + n * self.config.budget_t)
+
+    # -- checks ----------------------------------------------------------------------------
+    def pc_in_rom(self) -> bool:
+        return hw.ROM_START <= self.core.pc < hw.ROM_START + len(self.rom)
+
+    def stack_ok(self) -> bool:
+        sp = self.core.sp
+        return hw.STACK_TOP - hw.STACK_SIZE <= sp <= hw.STACK_TOP

@@ -1,0 +1,441 @@
+"""A two-pass Z-80 assembler for the common Zilog dialect (the subset pasmo and sjasmplus share).
+
+Syntax per line: ``[label[:]] [mnemonic operands] [; comment]``. A label must start in column 0
+or end in ``:``. Directives: ``ORG``, ``EQU``, ``DB``/``DEFB``/``DEFM``, ``DW``/``DEFW``,
+``DS``/``DEFS`` (size[, fill]), ``INCLUDE "file"``, ``END``. Expressions: see :mod:`expr`.
+
+Encoding is delegated to the ``z80`` package's instruction classes (one encoder for the whole
+documented instruction set); parsing, symbols, directives, errors and outputs are ours. Any
+error is reported as ``file:line: message`` and no image is produced.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from z80 import _instr as zi
+
+from .expr import ExprError, Undefined, evaluate
+from .timing import tstates
+
+_MNEMONICS: dict[str, type[zi.Instr]] = {
+    name.lower(): getattr(zi, name)
+    for name in zi.__all__
+    if isinstance(getattr(zi, name), type)
+    and issubclass(getattr(zi, name), zi.Instr)
+    and getattr(zi, name) is not zi.Instr
+    and name not in ("XIM", "XLD", "XNEG", "XNOP", "XPREFIX", "XRETN")
+    and name not in ("JumpInstr", "CallInstr", "RetInstr")
+}
+_REGS: dict[str, object] = {
+    "a": zi.A, "b": zi.B, "c": zi.C, "d": zi.D, "e": zi.E, "h": zi.H, "l": zi.L,
+    "i": zi.IReg, "r": zi.R, "ixh": zi.IXH, "ixl": zi.IXL, "iyh": zi.IYH, "iyl": zi.IYL,
+    "af": zi.AF, "af'": zi.AF2, "bc": zi.BC, "de": zi.DE, "hl": zi.HL, "sp": zi.SP,
+    "ix": zi.IX, "iy": zi.IY,
+}
+_CONDS = {"nz": zi.NZ, "z": zi.Z, "nc": zi.NC, "c": zi.CF, "po": zi.PO, "pe": zi.PE,
+          "p": zi.P, "m": zi.M}
+_COND_MNEMONICS = {"jp", "jr", "call", "ret"}
+_ALU_ONE = {"sub", "and", "or", "xor", "cp"}
+_DIRECTIVES = {"org", "equ", "db", "defb", "defm", "dw", "defw", "ds", "defs", "include",
+               "end"}
+_INDEXED = re.compile(r"^(ix|iy)\s*([+-].*)?$", re.IGNORECASE)
+_LABEL = re.compile(r"^([A-Za-z_.][A-Za-z0-9_.]*)\s*(:?)")
+
+
+class AsmError(Exception):
+    """One or more ``file:line: message`` errors; no image was produced."""
+
+    def __init__(self, messages: list[str]) -> None:
+        super().__init__("\n".join(messages))
+        self.messages = messages
+
+
+@dataclass(frozen=True)
+class Line:
+    """One source line."""
+
+    file: str
+    number: int
+    text: str
+
+    def where(self) -> str:
+        return f"{self.file}:{self.number}"
+
+
+@dataclass
+class Statement:
+    line: Line
+    label: str | None
+    op: str | None
+    args: list[str]
+    addr: int = 0
+    data: bytes = b""
+    tstates: tuple[int, ...] | None = None
+
+
+@dataclass
+class Image:
+    """An assembled program: bytes by address, symbols, and the statements for the listing."""
+
+    memory: dict[int, int]
+    symbols: dict[str, int]
+    """Every symbol by its name as first spelled (names are case-insensitive)."""
+    statements: list[Statement]
+    labels: set[str] = field(default_factory=set)
+    """The names (as in ``symbols``) that are code/data labels rather than EQUs."""
+
+    @property
+    def start(self) -> int:
+        return min(self.memory, default=0)
+
+    @property
+    def end(self) -> int:
+        """One past the highest address written."""
+        return max(self.memory, default=-1) + 1
+
+    def binary(self, origin: int = 0, size: int | None = None, fill: int = 0xFF) -> bytes:
+        """The bytes from ``origin`` to ``origin + size`` (default: to the last byte)."""
+        size = self.end - origin if size is None else size
+        out = bytearray([fill]) * size
+        for a, v in self.memory.items():
+            if origin <= a < origin + size:
+                out[a - origin] = v
+            else:
+                raise ValueError(f"byte at {a:#06x} lies outside {origin:#06x}+{size:#x}")
+        return bytes(out)
+
+
+def split_args(text: str) -> list[str]:
+    """Split operands at commas outside quotes and parentheses."""
+    text = re.sub(r"\baf'", "af\x00", text, flags=re.IGNORECASE)
+    out, cur, depth, quote = [], "", 0, ""
+    for ch in text:
+        if quote:
+            cur += ch
+            if ch == quote:
+                quote = ""
+        elif ch in "'\"":
+            quote = ch
+            cur += ch
+        elif ch == "(":
+            depth += 1
+            cur += ch
+        elif ch == ")":
+            depth -= 1
+            cur += ch
+        elif ch == "," and depth == 0:
+            out.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    if quote:
+        raise ExprError("unterminated string")
+    if depth:
+        raise ExprError("unbalanced parentheses")
+    if cur.strip() or out:
+        out.append(cur.strip())
+    return [a.replace("\x00", "'") for a in out]
+
+
+def strip_comment(text: str) -> str:
+    quote = ""
+    for i, ch in enumerate(text):
+        if quote:
+            if ch == quote:
+                quote = ""
+        elif ch in "'\"" and not text[:i].lower().endswith("af"):
+            quote = ch
+        elif ch == ";":
+            return text[:i]
+    return text
+
+
+def _wrapped(text: str) -> bool:
+    """True if the whole of ``text`` is one parenthesised group."""
+    if not (text.startswith("(") and text.endswith(")")):
+        return False
+    depth = 0
+    for i, ch in enumerate(text):
+        depth += ch == "("
+        depth -= ch == ")"
+        if depth == 0 and i != len(text) - 1:
+            return False
+    return True
+
+
+class Assembler:
+    """Assemble a file (and its includes) into an :class:`Image`."""
+
+    def __init__(self, defines: dict[str, int] | None = None,
+                 include_dirs: list[Path] | None = None) -> None:
+        self.defines = dict(defines or {})
+        self.include_dirs = [Path(d) for d in include_dirs or []]
+
+    # -- reading -------------------------------------------------------------------------------
+    def _read(self, path: Path, stack: tuple[Path, ...], at: Line | None) -> list[Statement]:
+        name = str(path)
+        if path.resolve() in stack:
+            raise AsmError([f"{at.where() if at else name}: recursive INCLUDE of '{name}'"])
+        try:
+            text = path.read_text()
+        except OSError as e:
+            where = at.where() if at else name
+            raise AsmError([f"{where}: cannot read '{name}': {e.strerror}"]) from None
+        out: list[Statement] = []
+        for n, raw in enumerate(text.splitlines(), 1):
+            line = Line(name, n, raw)
+            try:
+                st = self._parse(line)
+            except ExprError as e:
+                raise AsmError([f"{line.where()}: {e}"]) from None
+            if st is None:
+                continue
+            if st.op == "include":
+                if len(st.args) != 1 or not re.fullmatch(r"[\"'].*[\"']", st.args[0]):
+                    raise AsmError([f"{line.where()}: INCLUDE expects one quoted file name"])
+                inc = self._find(path.parent, st.args[0][1:-1])
+                if st.label:
+                    out.append(Statement(line, st.label, None, []))
+                out.extend(self._read(inc, (*stack, path.resolve()), line))
+                continue
+            out.append(st)
+            if st.op == "end":
+                break
+        return out
+
+    def _find(self, here: Path, name: str) -> Path:
+        """An INCLUDE file: beside the including file first, then in the include dirs."""
+        for d in (here, *self.include_dirs):
+            if (d / name).is_file():
+                return d / name
+        return here / name
+
+    def _parse(self, line: Line) -> Statement | None:
+        text = strip_comment(line.text).rstrip()
+        if not text.strip():
+            return None
+        label = None
+        body = text
+        m = _LABEL.match(text)
+        if m and (m.group(2) or (not text[0].isspace() and m.group(1).lower() not in
+                                 _MNEMONICS and m.group(1).lower() not in _DIRECTIVES)):
+            label = m.group(1)
+            body = text[m.end():]
+        body = body.strip()
+        if not body:
+            return Statement(line, label, None, [])
+        parts = body.split(None, 1)
+        op = parts[0].lower()
+        args = split_args(parts[1]) if len(parts) > 1 else []
+        if op not in _MNEMONICS and op not in _DIRECTIVES:
+            raise ExprError(f"unknown instruction or directive '{parts[0]}'")
+        if op == "equ" and label is None:
+            raise ExprError("EQU needs a name")
+        return Statement(line, label, op, args)
+
+    # -- operands ------------------------------------------------------------------------------
+    def _operand(self, text: str, value, allow_cond: bool):
+        low = text.strip().lower()
+        if allow_cond and low in _CONDS:
+            return _CONDS[low]
+        if low in _REGS:
+            return _REGS[low]
+        if _wrapped(low):
+            inner = low[1:-1].strip()
+            if inner in ("hl", "bc", "de", "sp", "c", "ix", "iy"):
+                return zi.At(_REGS[inner])
+            m = _INDEXED.match(inner)
+            if m:
+                disp = value("0" + (m.group(2) or "").strip())
+                return zi.At(_REGS[m.group(1).lower()], disp)
+            return zi.At(value(text.strip()[1:-1]))
+        return value(text)
+
+    def _instruction(self, st: Statement, value) -> zi.Instr:
+        cls = _MNEMONICS[st.op]
+        args = st.args
+        if st.op in _ALU_ONE and len(args) == 2 and args[0].strip().lower() == "a":
+            args = args[1:]
+        ops = []
+        for i, a in enumerate(args):
+            cond_slot = st.op in _COND_MNEMONICS and i == 0 and (len(args) == 2 or st.op == "ret")
+            ops.append(self._operand(a, value, cond_slot))
+        try:
+            return cls(*ops)
+        except TypeError:
+            raise ExprError(f"wrong number of operands for {st.op.upper()}") from None
+        except zi.InstrError as e:
+            raise ExprError(f"bad operands for {st.op.upper()}: {e.reason}") from None
+
+    # -- data ----------------------------------------------------------------------------------
+    @staticmethod
+    def _data(st: Statement, value) -> bytes:
+        out = bytearray()
+        if not st.args:
+            raise ExprError(f"{st.op.upper()} needs at least one value")
+        for a in st.args:
+            if st.op in ("db", "defb", "defm") and len(a) >= 2 and a[0] in "'\"" and a[-1] == a[0]:
+                body = a[1:-1]
+                if len(body) != 1 or a[0] == '"':
+                    out += body.encode("latin-1")
+                    continue
+            v = value(a)
+            if st.op in ("db", "defb", "defm"):
+                if not -0x80 <= v <= 0xFF:
+                    raise ExprError(f"value {v} does not fit a byte")
+                out.append(v & 0xFF)
+            else:
+                if not -0x8000 <= v <= 0xFFFF:
+                    raise ExprError(f"value {v} does not fit a word")
+                out += (v & 0xFFFF).to_bytes(2, "little")
+        return bytes(out)
+
+    # -- passes --------------------------------------------------------------------------------
+    def assemble_file(self, path: str | Path) -> Image:
+        return self.assemble(self._read(Path(path), (), None))
+
+    def assemble_text(self, text: str, name: str = "<text>") -> Image:
+        stmts = []
+        for n, raw in enumerate(text.splitlines(), 1):
+            line = Line(name, n, raw)
+            try:
+                st = self._parse(line)
+            except ExprError as e:
+                raise AsmError([f"{line.where()}: {e}"]) from None
+            if st is not None:
+                if st.op == "include":
+                    raise AsmError([f"{line.where()}: INCLUDE needs a file, not text"])
+                stmts.append(st)
+        return self.assemble(stmts)
+
+    def assemble(self, stmts: list[Statement]) -> Image:
+        symbols: dict[str, int] = dict(self.defines)
+        labels: set[str] = set()
+        errors: list[str] = []
+
+        for pass_no in (1, 2):
+            pc = 0
+            defined: set[str] = set()
+            for st in stmts:
+                st.addr = pc
+
+                def lookup(name: str, _p=pass_no) -> int:
+                    key = name.lower()
+                    if key in symbols:
+                        return symbols[key]
+                    if _p == 1:
+                        raise Undefined(name)
+                    raise Undefined(name)
+
+                unknown: list[str] = []
+
+                def value(text: str, _st=st, _p=pass_no, _lookup=lookup, _u=unknown) -> int:
+                    try:
+                        return evaluate(text, _lookup, _st.addr)
+                    except Undefined as e:
+                        if _p == 1:
+                            _u.append(e.name)
+                            return 0
+                        raise
+
+                try:
+                    if st.label and st.op != "equ":
+                        key = st.label.lower()
+                        if pass_no == 1:
+                            if key in defined:
+                                raise ExprError(f"'{st.label}' is defined twice")
+                            labels.add(key)
+                        defined.add(key)
+                        symbols[key] = pc
+                    if st.op is None or st.op == "end":
+                        continue
+                    if st.op == "equ":
+                        if len(st.args) != 1:
+                            raise ExprError("EQU expects one value")
+                        key = st.label.lower()
+                        if pass_no == 1 and (key in defined or key in labels):
+                            raise ExprError(f"'{st.label}' is defined twice")
+                        defined.add(key)
+                        try:
+                            symbols[key] = evaluate(st.args[0], lookup, pc)
+                        except Undefined:
+                            if pass_no == 2:
+                                raise
+                        continue
+                    if st.op == "org":
+                        if len(st.args) != 1:
+                            raise ExprError("ORG expects one address")
+                        pc = self._known(st.args[0], lookup, pc, "ORG")
+                        if not 0 <= pc <= 0xFFFF:
+                            raise ExprError(f"ORG address {pc:#x} is outside 0..0xFFFF")
+                        st.addr = pc
+                        continue
+                    if st.op in ("ds", "defs"):
+                        if not 1 <= len(st.args) <= 2:
+                            raise ExprError("DS expects a size and an optional fill byte")
+                        size = self._known(st.args[0], lookup, pc, "DS")
+                        fill = value(st.args[1]) if len(st.args) == 2 else 0
+                        if size < 0:
+                            raise ExprError(f"DS size {size} is negative")
+                        if not -0x80 <= fill <= 0xFF:
+                            raise ExprError(f"DS fill {fill} does not fit a byte")
+                        st.data = bytes([fill & 0xFF]) * size
+                    elif st.op in ("db", "defb", "defm", "dw", "defw"):
+                        st.data = self._data(st, value)
+                    else:
+                        try:
+                            instr = self._instruction(st, value)
+                        except ExprError:
+                            if unknown:  # a placeholder made it invalid: name the real cause
+                                raise Undefined(unknown[0]) from None
+                            raise
+                        if pass_no == 1:
+                            st.data = bytes(instr.size)
+                        else:
+                            try:
+                                st.data = instr.encode(pc)
+                            except zi.InstrError as e:
+                                raise ExprError(_reword(st, e.reason)) from None
+                            st.tstates = tstates(st.data)
+                    pc += len(st.data)
+                    if pc > 0x10000:
+                        raise ExprError("code runs past address 0xFFFF")
+                except ExprError as e:
+                    errors.append(f"{st.line.where()}: {e}")
+            if errors:
+                raise AsmError(errors)
+
+        spelled = {k.lower(): k for k in self.defines}
+        for st in stmts:
+            if st.label:
+                spelled.setdefault(st.label.lower(), st.label)
+        memory: dict[int, int] = {}
+        for st in stmts:
+            for i, b in enumerate(st.data):
+                a = st.addr + i
+                if a in memory:
+                    raise AsmError([f"{st.line.where()}: overwrites address {a:#06x}"])
+                memory[a] = b
+        named = {spelled[k]: v for k, v in symbols.items()}
+        return Image(memory, named, stmts, {spelled[k] for k in labels})
+
+    @staticmethod
+    def _known(text: str, lookup, pc: int, what: str) -> int:
+        try:
+            return evaluate(text, lookup, pc)
+        except Undefined as e:
+            raise ExprError(f"{what} needs a value known in the first pass ({e})") from None
+
+
+def _reword(st: Statement, reason: str) -> str:
+    """The encoder's range complaints, in the assembler's words."""
+    if "out of range" in reason and st.op in ("jr", "djnz"):
+        return f"{st.op.upper()} target out of reach (-128..+127 bytes): {reason}"
+    if "displacement" in reason:
+        return f"index displacement out of range (-128..127): {reason}"
+    if "does not fit" in reason:
+        return f"value out of range: {reason}"
+    return reason

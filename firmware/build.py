@@ -1,0 +1,69 @@
+"""Build a firmware: generate ``impctl.inc``, assemble, and describe the result."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import generate, hardware
+from .assembler import Assembler, Image
+from .outputs import symbols_json, write_all
+
+FIRMWARE_DIR = Path(__file__).parent
+SOURCES = {"bringup": "bringup.asm"}
+
+
+@dataclass
+class Build:
+    name: str
+    image: Image
+    rom: bytes
+    routines: dict[int, str]
+    """Routine entry points (CALL targets and interrupt handlers) by address."""
+    paths: dict[str, Path]
+
+    @property
+    def size(self) -> int:
+        """Bytes of code and data in ROM."""
+        return sum(1 for a in self.image.memory if a < hardware.ROM_SIZE)
+
+    def symbol(self, name: str) -> int:
+        return self.image.symbols[name]
+
+
+def routine_entries(image: Image) -> dict[int, str]:
+    """CALL targets and the handlers named in the IM 2 vector table, with their label names."""
+    names: dict[int, str] = {}
+    for name in sorted(image.labels):
+        names.setdefault(image.symbols[name], name)
+    entries: set[int] = set()
+    for st in image.statements:
+        if st.op == "call" and len(st.data) == 3:
+            entries.add(st.data[1] | st.data[2] << 8)
+    base = hardware.VECTOR_PAGE * 256
+    for vec in hardware.VECTORS.values():
+        a = base + vec
+        if a in image.memory and a + 1 in image.memory:
+            entries.add(image.memory[a] | image.memory[a + 1] << 8)
+    return {a: names.get(a, f"sub_{a:04X}") for a in sorted(entries)}
+
+
+def build(name: str = "bringup", out_dir: Path | None = None) -> Build:
+    """Assemble firmware ``name``; with ``out_dir``, write the .bin/.hex/.lst/.sym/.sym.json."""
+    source = FIRMWARE_DIR / SOURCES[name]
+    with tempfile.TemporaryDirectory() as tmp:
+        gen_dir = Path(out_dir) if out_dir is not None else Path(tmp)
+        generate.write(gen_dir)
+        image = Assembler(include_dirs=[gen_dir]).assemble_file(source)
+        paths: dict[str, Path] = {}
+        if out_dir is not None:
+            paths = write_all(image, Path(out_dir), name, hardware.ROM_SIZE)
+            paths["inc"] = Path(out_dir) / "impctl.inc"
+    routines = routine_entries(image)
+    if "json" in paths:
+        data = symbols_json(image)
+        data["routines"] = {f"{a:#06x}": n for a, n in routines.items()}
+        paths["json"].write_text(json.dumps(data, indent=1) + "\n")
+    return Build(name, image, image.binary(0, hardware.ROM_SIZE), routines, paths)

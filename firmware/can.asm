@@ -1,0 +1,63 @@
+; can.asm -- CAN controller routines shared by every impctl firmware.
+;
+; The controller (see impctl.firmware.hardware) has a single TX buffer: identifier, DLC and up
+; to eight data bytes at consecutive ports, queued by CAN_CMD_TX_SEND. TX_BUSY stays set while
+; the frame waits for, and occupies, the bus.
+
+; ---------------------------------------------------------------------------------------------
+; can_send -- queue one frame from tx_buf.
+;   in:       HL = identifier (11 bits), B = DLC (0..8), data bytes at tx_buf
+;   out:      CF clear = queued; CF set = TX buffer stayed busy for 256 polls (frame dropped,
+;             tx_dropped incremented)
+;   clobbers: AF, BC, HL
+;   T-states: 137 + 42 per data byte when the buffer is free at once (RET included); +38 per
+;             busy poll
+; ---------------------------------------------------------------------------------------------
+can_send:
+        ld c, 0                 ; poll budget: 256
+cs_wait:
+        in a, (PORT_CAN_STATUS)
+        and CAN_ST_TX_BUSY
+        jr z, cs_free
+        dec c
+        jr nz, cs_wait
+        ld hl, tx_dropped
+        inc (hl)
+        scf
+        ret
+cs_free:
+        ld a, h
+        out (PORT_CAN_TX_IDH), a
+        ld a, l
+        out (PORT_CAN_TX_IDL), a
+        ld a, b
+        out (PORT_CAN_TX_DLC), a
+        or a
+        jr z, cs_go
+        ld hl, tx_buf
+        ld c, PORT_CAN_TX_DATA
+cs_copy:
+        ld a, (hl)
+        out (c), a
+        inc hl
+        inc c
+        djnz cs_copy
+cs_go:
+        ld a, CAN_CMD_TX_SEND
+        out (PORT_CAN_CMD), a
+        or a                    ; CF clear: queued
+        ret
+
+; ---------------------------------------------------------------------------------------------
+; node_id_plus -- identifier of this node's member of a message family.
+;   in:       HL = family base identifier
+;   out:      HL = base + node_id
+;   clobbers: AF, DE
+;   T-states: 35
+; ---------------------------------------------------------------------------------------------
+node_id_plus:
+        ld a, (node_id)
+        ld e, a
+        ld d, 0
+        add hl, de
+        ret

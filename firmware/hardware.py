@@ -1,0 +1,78 @@
+"""The axis board as the firmware sees it: memory map, I/O ports, interrupt vectors.
+
+This is the contract between ``firmware/*.asm`` and ``emulator/board.py``; the assembler gets it
+through the generated include, so a port number is written once, here.
+"""
+
+from __future__ import annotations
+
+CLOCK_HZ = 2_000_000
+"""Default CPU clock (the paper's 2 MHz Z-80)."""
+
+ROM_START, ROM_SIZE = 0x0000, 0x4000
+"""16 KiB of EPROM (two 2764s)."""
+RAM_START, RAM_SIZE = 0x8000, 0x1000
+"""4 KiB of static RAM."""
+STACK_TOP = RAM_START + RAM_SIZE
+STACK_SIZE = 0x100
+"""The stack occupies the top 256 bytes of RAM; the board flags SP leaving them."""
+
+PORTS = {
+    "PORT_ENC_LO": 0x00,  # read: latch the 16-bit encoder count, return its low byte
+    "PORT_ENC_HI": 0x01,  # read: high byte of the latched count
+    "PORT_DAC_LO": 0x02,  # write: low 8 bits of the next DAC value
+    "PORT_DAC_HI": 0x03,  # write: bits 11..8; transfers the 12-bit value to the output
+    "PORT_NODE_ID": 0x04,  # read: node-ID jumpers (1..3 = axis)
+    "PORT_WDT": 0x05,  # write: kick the watchdog (any value)
+    "PORT_TICK_DONE": 0x06,  # write: this tick's work is done (any value)
+    "PORT_CAN_STATUS": 0x10,  # read: CAN_ST_* bits
+    "PORT_CAN_CMD": 0x11,  # write: CAN_CMD_* bits
+    "PORT_CAN_IE": 0x12,  # write: CAN_IE_* bits
+    "PORT_CAN_RX_COUNT": 0x13,  # read: frames waiting in the RX FIFO
+    "PORT_CAN_RX_LOST": 0x14,  # read: frames lost to overflow (saturates at 255)
+    "PORT_CAN_RX_IDH": 0x18,  # read: head frame identifier bits 10..8
+    "PORT_CAN_RX_IDL": 0x19,  # read: identifier bits 7..0
+    "PORT_CAN_RX_DLC": 0x1A,  # read: DLC (0..8), bit 7 set for a remote frame
+    "PORT_CAN_RX_DATA": 0x20,  # read: data bytes 0..7 at 0x20..0x27
+    "PORT_CAN_TX_IDH": 0x28,  # write: identifier bits 10..8
+    "PORT_CAN_TX_IDL": 0x29,  # write: identifier bits 7..0
+    "PORT_CAN_TX_DLC": 0x2A,  # write: DLC
+    "PORT_CAN_TX_DATA": 0x30,  # write: data bytes 0..7 at 0x30..0x37
+}
+
+CAN_BITS = {
+    "CAN_ST_RX_AVAIL": 0x01,  # the RX FIFO holds a frame
+    "CAN_ST_RX_OVERFLOW": 0x02,  # a frame was lost since the flag was last cleared
+    "CAN_ST_TX_BUSY": 0x04,  # the TX buffer is still waiting for the bus
+    "CAN_CMD_RX_POP": 0x01,  # release the head RX frame
+    "CAN_CMD_TX_SEND": 0x02,  # queue the TX buffer for transmission
+    "CAN_CMD_CLR_OVERFLOW": 0x04,  # clear CAN_ST_RX_OVERFLOW
+    "CAN_IE_RX": 0x01,  # interrupt while the RX FIFO is not empty
+    "CAN_IE_TX": 0x02,  # interrupt when a transmission completes
+}
+
+CAN_RX_FIFO_DEPTH = 8
+"""Frames the controller holds before it overflows (then the newest is dropped, counted)."""
+
+VECTOR_PAGE = 0x3F
+"""I register value: the vector table lives at 0x3F00 in ROM."""
+VECTORS = {"VEC_TIMER": 0x00, "VEC_CAN_RX": 0x02, "VEC_CAN_TX": 0x04}
+"""Vector bytes the devices put on the bus in the IM 2 acknowledge (priority: this order)."""
+
+
+def constants() -> dict[str, int]:
+    """Every hardware constant the firmware may name."""
+    return {
+        "CLOCK_HZ_K": CLOCK_HZ // 1000,
+        "ROM_START": ROM_START,
+        "ROM_SIZE": ROM_SIZE,
+        "RAM_START": RAM_START,
+        "RAM_SIZE": RAM_SIZE,
+        "STACK_TOP": STACK_TOP,
+        "STACK_SIZE": STACK_SIZE,
+        "CAN_RX_FIFO_DEPTH": CAN_RX_FIFO_DEPTH,
+        "VECTOR_PAGE": VECTOR_PAGE,
+        **PORTS,
+        **CAN_BITS,
+        **VECTORS,
+    }

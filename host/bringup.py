@@ -25,6 +25,27 @@ def build_outputs(out: Path, name: str = "bringup") -> dict:
     }
 
 
+def assemble_source(source: Path, out: Path) -> dict:
+    """Assemble any source file with the generated include available; write outputs on success."""
+    import tempfile
+
+    from impctl.firmware import generate, hardware
+    from impctl.firmware.assembler import Assembler
+    from impctl.firmware.outputs import write_all
+
+    with tempfile.TemporaryDirectory() as tmp:
+        generate.write(Path(tmp))
+        image = Assembler(include_dirs=[Path(tmp)]).assemble_file(source)
+    paths = write_all(image, out, source.stem, hardware.ROM_SIZE)
+    return {
+        "firmware": str(source),
+        "size_bytes": len(image.memory),
+        "symbols": len(image.symbols),
+        "routines": 0,
+        "outputs": {k: str(p) for k, p in sorted(paths.items())},
+    }
+
+
 def busy_summary(busy: list[int]) -> dict[str, int]:
     if not busy:
         return {"min": 0, "median": 0, "p99": 0, "max": 0}

@@ -82,7 +82,10 @@ def cmd_build(args: argparse.Namespace) -> int:
     from impctl.host import bringup
 
     try:
-        r = bringup.build_outputs(Path(args.out), args.firmware)
+        if args.source:
+            r = bringup.assemble_source(Path(args.source), Path(args.out))
+        else:
+            r = bringup.build_outputs(Path(args.out), args.firmware)
     except AsmError as e:
         print(str(e), file=sys.stderr)
         return 1
@@ -145,6 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("build", help="assemble a firmware: .bin, .hex, .lst, .sym, .sym.json")
     b.add_argument("--out", default="build", help="output folder")
     b.add_argument("--firmware", default="bringup", choices=["bringup"])
+    b.add_argument("--source", default=None,
+                   help="assemble this .asm file instead (impctl.inc is generated beside it)")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_build)
 

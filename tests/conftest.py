@@ -1,0 +1,19 @@
+"""Shared helpers: assemble a small test program against the generated include."""
+
+from pathlib import Path
+
+import pytest
+from impctl.firmware import generate, hardware
+from impctl.firmware.assembler import Assembler
+
+
+@pytest.fixture
+def assemble(tmp_path: Path):
+    def _assemble(text: str) -> bytes:
+        generate.write(tmp_path)
+        src = tmp_path / "prog.asm"
+        src.write_text('  include "impctl.inc"\n' + text)
+        img = Assembler(include_dirs=[tmp_path]).assemble_file(src)
+        return img.binary(0, hardware.ROM_SIZE)
+
+    return _assemble

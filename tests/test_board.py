@@ -1,0 +1,186 @@
+"""The axis board: timer, interrupts, cycle accounting, faults, CAN controller, both cores."""
+
+import json
+
+import can
+import pytest
+from impctl.emulator.board import Board, BoardConfig
+from impctl.emulator.bus_link import BusLink
+from impctl.firmware.build import build
+from impctl.protocol import dbc
+
+CORES = ["z80", "z80-python"]
+
+# A timer ISR of known instructions. Busy T-states, by the Zilog manual (UM0080):
+# IM 2 acknowledge 19, PUSH AF 11, LD A,n 7, ADD A,n 7, LD (nn),A 13, POP AF 10,
+# OUT (n),A 11  -> 78.
+KNOWN = """
+  org 0
+  di
+  ld sp, STACK_TOP
+  ld a, VECTOR_PAGE
+  ld i, a
+  im 2
+  out (PORT_WDT), a
+loop:
+  ei
+  halt
+  jr loop
+isr:
+  push af
+  ld a, 5
+  add a, 3
+  ld (RAM_START), a
+  pop af
+  out (PORT_TICK_DONE), a
+  out (PORT_WDT), a
+  ei
+  reti
+  org VECTOR_PAGE * 256 + VEC_TIMER
+  dw isr
+"""
+
+
+@pytest.mark.parametrize("core", CORES)
+def test_timer_period_and_known_busy_t(assemble, core):
+    board = Board(assemble(KNOWN), BoardConfig(core=core, rate_hz=200))
+    board.run_ticks(50)
+    budget = board.config.budget_t
+    assert budget == 10_000
+    ticks = [t for t in board.ticks if t.done_t is not None]
+    assert len(ticks) == 49
+    assert [t.edge_t for t in ticks] == [budget * (k + 1) for k in range(49)]
+    # The request comes exactly every budget_t; a halted CPU takes it at the end of its
+    # current 4-T halt cycle, so acceptance lags the edge by 0..3 T.
+    assert all(0 <= t.accept_t - t.edge_t <= 3 for t in ticks)
+    assert {t.busy_t for t in ticks} == {78}
+    assert board.read_ram(0x8000) == b"\x08"
+    assert board.overruns == 0 and board.faults == []
+
+
+@pytest.mark.parametrize("core", CORES)
+def test_overrun_when_a_tick_outlasts_the_period(assemble, core):
+    slow = KNOWN.replace("  pop af\n", "  pop af\n  ld b, 0\nspin: djnz spin\n  djnz spin\n")
+    # 2 × 256 DJNZ ≈ 6.6 kT of work at 2 kHz (budget 1000 T): every tick overruns.
+    board = Board(assemble(slow), BoardConfig(core=core, rate_hz=2000, watchdog_periods=100))
+    board.run_ticks(20)
+    assert board.overruns >= 10
+    assert any(t.overrun for t in board.ticks)
+
+
+@pytest.mark.parametrize("core", CORES)
+def test_rom_write_is_a_fault_and_leaves_rom_intact(assemble, core):
+    prog = "  org 0\n  ld a, 0x55\n  ld (0x0100), a\n  ld (0x7000), a\n  out (PORT_WDT), a\n" \
+           "  halt\n"
+    rom = assemble(prog)
+    board = Board(rom, BoardConfig(core=core))
+    board.run_until(500)
+    kinds = [f.kind for f in board.faults]
+    assert kinds == ["rom_write", "unmapped_write"]
+    assert board.core.read(0x0100) == rom[0x100]
+
+
+@pytest.mark.parametrize("core", CORES)
+def test_missed_watchdog_kick_is_reported_and_resets(assemble, core):
+    prog = KNOWN.replace("  out (PORT_WDT), a\n  ei\n  reti", "  ei\n  reti").replace(
+        "  out (PORT_WDT), a\nloop:", "loop:")
+    board = Board(assemble(prog), BoardConfig(core=core, watchdog_periods=2))
+    board.run_ticks(10)
+    assert [f.kind for f in board.faults].count("watchdog") >= 2
+    assert board.resets >= 2
+
+
+def frame(can_id, data=b"", **kw):
+    return can.Message(arbitration_id=can_id, data=data, is_extended_id=False, **kw)
+
+
+@pytest.mark.parametrize("core", CORES)
+def test_full_rx_fifo_overflows_and_counts_every_lost_frame(assemble, core):
+    prog = """
+  org 0
+  di
+  ld sp, STACK_TOP
+  halt
+"""
+    board = Board(assemble(prog), BoardConfig(core=core, watchdog_resets=False))
+    for k in range(13):
+        board.deliver(frame(0x100 + k, bytes([k])), at_t=100 + k)
+    board.deliver(can.Message(arbitration_id=0x1ABCDE, is_extended_id=True), at_t=120)
+    board.run_until(1000)
+    c = board.can
+    assert len(c.fifo) == 8 and c.lost == 5 and c.overflow and c.filtered == 1
+    assert c.received + c.lost + c.filtered == 14
+    assert board._in(0x13) == 8 and board._in(0x14) == 5
+    assert board._in(0x10) & 0x02  # CAN_ST_RX_OVERFLOW
+
+
+def run_bringup(core, ticks=1000):
+    fw = build("bringup")
+    board = Board(fw.rom, BoardConfig(node_id=2, core=core))
+    ping = dbc.message("PING")
+    for k in range(ticks):
+        board.encoder = (board.encoder + 37 * (k % 7) - 100) & 0xFFFF
+        if k % 97 == 3:
+            board.deliver(frame(ping.frame_id, ping.encode({"TARGET": 2 if k % 2 else 0})))
+        if k % 211 == 5:  # noise: other identifiers, remote frames, bad DLCs
+            board.deliver(frame(0x7E0, b""))
+            board.deliver(frame(0x7E0, b"", is_remote_frame=True, dlc=1))
+            board.deliver(frame(0x123, bytes(8)))
+        board.run_ticks(1)
+    return board
+
+
+def test_both_cores_identical_on_bringup_over_1000_ticks():
+    a, b = run_bringup("z80"), run_bringup("z80-python")
+    assert len(a.ticks) >= 1000
+    assert [(t.edge_t, t.accept_t, t.done_t, t.busy_t) for t in a.ticks] == [
+        (t.edge_t, t.accept_t, t.done_t, t.busy_t) for t in b.ticks
+    ]
+    frames_a = [(t, m.arbitration_id, bytes(m.data)) for t, m in a.sent]
+    frames_b = [(t, m.arbitration_id, bytes(m.data)) for t, m in b.sent]
+    assert frames_a == frames_b and len(frames_a) > 1000
+    assert a.faults == b.faults == [] and a.overruns == b.overruns == 0
+    assert bytes(a.read_ram(0x8000, 0x100)) == bytes(b.read_ram(0x8000, 0x100))
+
+
+def test_bringup_joint_state_and_ping_answer_on_a_virtual_bus():
+    fw = build("bringup")
+    board = Board(fw.rom, BoardConfig(node_id=3))
+    db = dbc.database()
+    with can.Bus(interface="virtual", channel="test-ping") as b_bus, \
+            can.Bus(interface="virtual", channel="test-ping") as tester:
+        link = BusLink(board, b_bus)
+        board.encoder = 1234
+        board.run_ticks(3)
+        tester.send(frame(db.get_message_by_name("PING").frame_id, b"\x03"))
+        tester.send(frame(db.get_message_by_name("PING").frame_id, b"\x01"))  # not for us
+        link.poll()
+        board.run_ticks(2)
+        got = []
+        while (m := tester.recv(timeout=0)) is not None:
+            got.append(db.decode_message(m.arbitration_id, m.data) | {"id": m.arbitration_id})
+    pongs = [g for g in got if g["id"] == db.get_message_by_name("PONG_3").frame_id]
+    assert len(pongs) == 1 and pongs[0]["NODE"] == 3 and pongs[0]["FW_VERSION"] == 1
+    states = [g for g in got if g["id"] == db.get_message_by_name("JOINT_STATE_3").frame_id]
+    assert len(states) >= 4 and states[-1]["POSITION"] == 1234
+    assert [s["TICK"] for s in states] == list(range(1, len(states) + 1))
+
+
+def test_cli_board_json(capsys):
+    from impctl.host.cli import main
+
+    assert main(["board", "--ticks", "1000", "--rate", "200", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["clock_hz"] == 2_000_000 and r["budget_t"] == 10_000 and r["ticks"] == 1000
+    assert r["overruns"] == 0 and r["frames"]["pong"] == 10
+    assert 0 < r["busy_t"]["min"] <= r["busy_t"]["median"] <= r["busy_t"]["p99"] \
+        <= r["busy_t"]["max"] < r["budget_t"]
+    assert set(r["routines"]) >= {"tick", "can_send", "isr_timer", "isr_can_rx"}
+
+
+def test_cli_board_rejects_bad_rate(capsys):
+    from impctl.host.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["board", "--rate", "-5"])
+    assert "--rate" in capsys.readouterr().err

@@ -87,6 +87,9 @@ class Board:
         self._seq = 0
         self._timer_pending = False
         self._open: TickRecord | None = None
+        self._open_halted = 0
+        self._queued: TickRecord | None = None
+        self._queued_halted = 0
         self._done = False
         self._tx_irq_armed = False
         self._next_edge = self.config.budget_t
@@ -224,6 +227,7 @@ class Board:
         self.can.reset()
         self._timer_pending = False
         self._open = None
+        self._queued = None
         self._done = False
 
     def _pending_vector(self) -> int | None:
@@ -247,9 +251,15 @@ class Board:
             return False
         if vec == hw.VECTORS["VEC_TIMER"]:
             self._timer_pending = False
-            self._open = TickRecord(len(self.ticks), self._next_edge - self.config.budget_t, t0)
-            self._open_halted = halted0
-            self.ticks.append(self._open)
+            rec = TickRecord(len(self.ticks), self._next_edge - self.config.budget_t, t0)
+            if self._open is None:
+                self._open, self._open_halted = rec, halted0
+                self.ticks.append(rec)
+            elif self._queued is None:
+                # The firmware keeps one pending tick request: this one starts when the
+                # running tick is done (its busy time counts from this acceptance).
+                self._queued, self._queued_halted = rec, halted0
+            # a further request while one is queued merges into it (an overrun, counted)
         elif vec == hw.VECTORS["VEC_CAN_TX"]:
             self.can.tx_done_pending = False
         return True
@@ -277,6 +287,10 @@ class Board:
                     rec.done_t = core.t
                     rec.busy_t = core.t - rec.accept_t - (core.halted_now - self._open_halted)
                     self._open = None
+                    if self._queued is not None:
+                        self._open, self._open_halted = self._queued, self._queued_halted
+                        self.ticks.append(self._open)
+                        self._queued = None
         self._service()
 
     def run_ticks(self, n: int) -> None:

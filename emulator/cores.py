@@ -83,6 +83,9 @@ class Core:
     def reset(self) -> None:
         raise NotImplementedError
 
+    def jump(self, pc: int, sp: int) -> None:
+        raise NotImplementedError
+
     def _halt_end(self) -> None:
         if self._halt_since is not None:
             self.halted_t += self.t - self._halt_since
@@ -124,6 +127,7 @@ class CppCore(Core):
         m.set_output_callback(lambda port, v: io_write(port & 0xFF, v))
         self._vector = 0xFF
         m.set_get_int_vector_callback(lambda: self._vector)
+        self._frame_view = m._StateBase__frame_tick  # the state image's frame_tick field
         self._frame = m.frame_tick
         self._halts = [a for a in range(len(rom)) if rom[a] == HALT_OPCODE]
         self._extra_breaks: set[int] = set()
@@ -136,7 +140,7 @@ class CppCore(Core):
 
     def io_time(self) -> int:
         m = self.m
-        live = self.t + (m.frame_tick - self._frame) % 100_000
+        live = self.t + m.frame_tick - self._frame
         pc = m.pc
         b0, b1 = m.memory[(pc - 2) & 0xFFFF], m.memory[(pc - 1) & 0xFFFF]
         key = (b0, b1) if b0 == 0xED else (b0, -1)
@@ -151,19 +155,30 @@ class CppCore(Core):
             self.m.set_breakpoint(a)
         self._extra_breaks = set(addrs)
 
+    # The core counts T-states in a frame counter that wraps at 100 000 and then raises an
+    # end-of-frame event; seen here, a wrap right after stepping over a breakpoint leaves that
+    # event set, so that run() returns at once ever after. The board needs no frames: the
+    # counter is zeroed before every run, and no run is longer than _MAX_RUN.
+    _MAX_RUN = 50_000
+
+    def _zero_frame(self) -> None:
+        self._frame_view[:] = b"\0\0\0\0"
+        self._frame = 0
+
     def _sync(self) -> None:
         f = self.m.frame_tick
-        self.t += (f - self._frame) % 100_000
+        self.t += f - self._frame
         self._frame = f
 
     def run_until(self, deadline: int) -> None:
         m = self.m
         self._stop = False
-        while True:
-            n = deadline - self.t
-            if n <= 0:
-                n = 1  # one instruction: callers use this to step past a boundary
-            m.ticks_to_stop = n
+        first = True
+        # run() also returns at every 100 000-T frame end of the core: loop to the deadline.
+        while first or (self.t < deadline and not self._stop):
+            first = False
+            self._zero_frame()
+            m.ticks_to_stop = min(self._MAX_RUN, max(1, deadline - self.t))
             events = m.run()
             self._sync()
             if events & self._BREAK:
@@ -174,10 +189,6 @@ class CppCore(Core):
                     self._halt_since = self.t
                 m.step_over_breakpoint()
                 self._sync()
-                if self._stop or self.t >= deadline:
-                    return
-                continue
-            return
 
     def accepts(self) -> bool:
         return bool(self.m.iff1) and not self.m.int_disabled
@@ -189,9 +200,18 @@ class CppCore(Core):
         was_halted = self.m.halted
         if was_halted:
             self._halt_end()
+        self._zero_frame()
         ok = bool(self.m.on_handle_active_int())
         self._sync()
         return ok
+
+    def jump(self, pc: int, sp: int) -> None:
+        """Continue at ``pc`` with stack ``sp``, interrupts disabled, not halted."""
+        self._halt_end()
+        m = self.m
+        m.pc, m.sp = pc, sp
+        m.iff1 = m.iff2 = 0
+        m.halted = False
 
     def reset(self) -> None:
         m = self.m
@@ -276,6 +296,13 @@ class PyCore(Core):
         cpu.request_maskable_interrupt(vector)
         self.t += cpu.step()
         return True
+
+    def jump(self, pc: int, sp: int) -> None:
+        self._halt_end()
+        cpu = self.cpu
+        cpu.pc, cpu.sp = pc, sp
+        cpu.iff1 = cpu.iff2 = False
+        cpu.halted = False
 
     def reset(self) -> None:
         self._halt_end()

@@ -5,14 +5,16 @@ from __future__ import annotations
 import json
 import tempfile
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
-from . import generate, hardware
+from . import generate, golden, hardware
 from .assembler import Assembler, Image
 from .outputs import symbols_json, write_all
 
 FIRMWARE_DIR = Path(__file__).parent
-SOURCES = {"bringup": "bringup.asm"}
+SOURCES = {"bringup": "bringup.asm", "axis": "axis.asm"}
+DEFAULT_RATE_HZ = 100
 
 
 @dataclass
@@ -23,6 +25,7 @@ class Build:
     routines: dict[int, str]
     """Routine entry points (CALL targets and interrupt handlers) by address."""
     paths: dict[str, Path]
+    rate_hz: int = DEFAULT_RATE_HZ
 
     @property
     def size(self) -> int:
@@ -50,12 +53,21 @@ def routine_entries(image: Image) -> dict[int, str]:
     return {a: names.get(a, f"sub_{a:04X}") for a in sorted(entries)}
 
 
-def build(name: str = "bringup", out_dir: Path | None = None) -> Build:
-    """Assemble firmware ``name``; with ``out_dir``, write the .bin/.hex/.lst/.sym/.sym.json."""
+@lru_cache(maxsize=16)
+def cached(name: str = "bringup", rate_hz: int = DEFAULT_RATE_HZ) -> Build:
+    """A build without outputs on disk, kept per (firmware, rate)."""
+    return build(name, None, rate_hz)
+
+
+def build(name: str = "bringup", out_dir: Path | None = None,
+          rate_hz: int = DEFAULT_RATE_HZ) -> Build:
+    """Assemble firmware ``name`` for a control rate; with ``out_dir``, write the
+    .bin/.hex/.lst/.sym/.sym.json (and the generated .inc files)."""
     source = FIRMWARE_DIR / SOURCES[name]
+    extra = golden.constants_for_include(golden.AxisConstants(rate_hz=int(rate_hz)))
     with tempfile.TemporaryDirectory() as tmp:
         gen_dir = Path(out_dir) if out_dir is not None else Path(tmp)
-        generate.write(gen_dir)
+        generate.write(gen_dir, extra)
         image = Assembler(include_dirs=[gen_dir]).assemble_file(source)
         paths: dict[str, Path] = {}
         if out_dir is not None:
@@ -66,4 +78,4 @@ def build(name: str = "bringup", out_dir: Path | None = None) -> Build:
         data = symbols_json(image)
         data["routines"] = {f"{a:#06x}": n for a, n in routines.items()}
         paths["json"].write_text(json.dumps(data, indent=1) + "\n")
-    return Build(name, image, image.binary(0, hardware.ROM_SIZE), routines, paths)
+    return Build(name, image, image.binary(0, hardware.ROM_SIZE), routines, paths, int(rate_hz))

@@ -37,9 +37,25 @@ def message_constants() -> dict[str, int]:
     return out
 
 
+def param_constants() -> dict[str, int]:
+    """Parameter-set layout: record k of golden.PARAM_RECORDS is CAN frame ID_CMD_BASE + k."""
+    from .golden import FLAG_GRAVITY, FLAG_OBS0, FLAG_OBS1, PARAM_RECORDS
+
+    base = dbc.message(f"CMD_{PARAM_RECORDS[0]}").frame_id
+    for k, rec in enumerate(PARAM_RECORDS):
+        if dbc.message(f"CMD_{rec}").frame_id != base + k:
+            raise ValueError(f"CMD_{rec} must have identifier {base + k:#x}")
+    fields = {"P_X0": 0, "P_KD": 6, "P_KO": 12, "P_B": 18, "P_ELIM": 20, "P_FLAGS": 22,
+              "P_FORCE": 24, "P_O0C": 30, "P_O0I": 36, "P_O0G": 38, "P_O1C": 42,
+              "P_O1I": 48, "P_O1G": 50, "P_RL": 54, "P_TL": 56}
+    return {"ID_CMD_BASE": base, "N_CMD_RECORDS": len(PARAM_RECORDS),
+            "PARAM_SIZE": 6 * len(PARAM_RECORDS), **fields,
+            "FLAG_GRAVITY": FLAG_GRAVITY, "FLAG_OBS0": FLAG_OBS0, "FLAG_OBS1": FLAG_OBS1}
+
+
 def constants(extra: dict[str, int] | None = None) -> dict[str, int]:
-    consts = {**hardware.constants(), **message_constants(), **(extra or {})}
-    return consts
+    return {**hardware.constants(), **message_constants(), **param_constants(),
+            **(extra or {})}
 
 
 def render(extra: dict[str, int] | None = None) -> str:
@@ -49,8 +65,22 @@ def render(extra: dict[str, int] | None = None) -> str:
     return "".join(lines)
 
 
+def render_tables() -> str:
+    """ROM tables whose one definition is in the golden model (sin quarter wave)."""
+    from .golden import SIN_TABLE
+
+    lines = [HEADER.replace("impctl.inc", "tables.inc"),
+             "; sin(i * pi / 512) in Q1.15 for i = 0..256, +1 saturated to 32767, and a guard\n",
+             "sin_table:\n"]
+    for i in range(0, len(SIN_TABLE), 8):
+        lines.append("        DW " + ", ".join(str(v) for v in SIN_TABLE[i:i + 8]) + "\n")
+    return "".join(lines)
+
+
 def write(out_dir: Path, extra: dict[str, int] | None = None) -> Path:
+    """Write impctl.inc (constants) and tables.inc (ROM tables) into ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "impctl.inc"
     path.write_text(render(extra))
+    (out_dir / "tables.inc").write_text(render_tables())
     return path

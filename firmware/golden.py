@@ -1,0 +1,299 @@
+"""The golden integer model: the axis firmware's arithmetic, operation by operation.
+
+Every function here mirrors one routine (or one step of ``law.asm``) with the same formats,
+the same rounding (round half up: add 2^(n−1), arithmetic shift right n) and the same
+saturation (to the signed range of the result's storage). Python integers are exact, so any
+difference from the Z-80 is a firmware bug or a golden-model bug, never noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from impctl.reference.params import DEFAULT_ARM, GRAVITY, ArmParams
+
+S16 = (-(1 << 15), (1 << 15) - 1)
+S32 = (-(1 << 31), (1 << 31) - 1)
+
+# Parameter-set layout: one 6-byte CAN payload (three s16) per record, in this order.
+PARAM_RECORDS = ("X0", "K_DIAG", "K_OFF", "DAMP", "FORCE", "OBS0_C", "OBS0_P", "OBS1_C",
+                 "OBS1_P", "LIMITS")
+FLAG_GRAVITY, FLAG_OBS0, FLAG_OBS1 = 1, 2, 4
+
+
+def sat16(x: int) -> int:
+    return max(S16[0], min(S16[1], x))
+
+
+def sat32(x: int) -> int:
+    return max(S32[0], min(S32[1], x))
+
+
+def rnd(x: int, n: int) -> int:
+    """Round half up and shift right by n (n ≥ 1)."""
+    return (x + (1 << (n - 1))) >> n
+
+
+def rnd16s(x: int, n: int) -> int:
+    """rnd then saturate to s16."""
+    return sat16(rnd(x, n))
+
+
+def s16(v: int) -> int:
+    """Reinterpret an unsigned 16-bit value as signed."""
+    v &= 0xFFFF
+    return v - 0x10000 if v & 0x8000 else v
+
+
+# ---- sin/cos ------------------------------------------------------------------------------
+SIN_TABLE = [min(32767, round(32768 * math.sin(i * math.pi / 512))) for i in range(257)]
+SIN_TABLE.append(SIN_TABLE[256])
+
+
+def sin16(a: int) -> int:
+    """sin of a 16-bit binary angle, Q1.15: quarter-wave table of 256 steps, linear
+    interpolation on the 6 low bits (rounded), sign by quadrant."""
+    a &= 0xFFFF
+    quad, w = a >> 14, a & 0x3FFF
+    if quad & 1:
+        w = 0x4000 - w
+    i, f = w >> 6, w & 63
+    base = SIN_TABLE[i]
+    s = base + (((SIN_TABLE[i + 1] - base) * f + 32) >> 6)
+    return -s if quad & 2 else s
+
+
+def cos16(a: int) -> int:
+    return sin16((a + 0x4000) & 0xFFFF)
+
+
+# ---- constants the firmware is built with ----------------------------------------------------
+@dataclass(frozen=True)
+class AxisConstants:
+    """Per-build constants (generated into impctl.inc)."""
+
+    rate_hz: int
+    arm: ArmParams = DEFAULT_ARM
+
+    @property
+    def h_q29(self) -> int:
+        return round(self.arm.base_height * 2**29)
+
+    @property
+    def cw_q(self) -> int:
+        """rad/s per count/tick of a rotary axis, in 2^-20 units."""
+        return round(2 * math.pi / 65536 * self.rate_hz * 2**20)
+
+    @property
+    def cr_q(self) -> int:
+        """m/s per count/tick of the extension axis (2^-14 m counts), in 2^-21 units."""
+        return self.rate_hz * 2**7
+
+    @property
+    def p0(self) -> float:
+        a = self.arm
+        return a.boom.first_moment() + a.tube.first_moment(0.0)
+
+    @property
+    def gms_q(self) -> int:
+        """g · sliding mass, N in 2^-7."""
+        return round(GRAVITY * self.arm.sliding_mass * 2**7)
+
+    @property
+    def gp0_q(self) -> int:
+        """g · first moment at r = 0, N·m in 2^-6."""
+        return round(GRAVITY * self.p0 * 2**6)
+
+    def dac_k(self, axis: int) -> int:
+        """DAC counts per unit of the rounded torque τ16 (2^-9 N·m, or 2^-8 N on axis 3),
+        in 2^-16."""
+        tmax = self.arm.torque_limits[axis - 1]
+        unit = 2.0 ** (self.tau_shift(axis) - (22 if axis == 3 else 21))
+        return round(2048 / tmax * unit * 2**16)
+
+    @staticmethod
+    def tau_shift(axis: int) -> int:
+        """τ32 → τ16 shift: τ16 must reach past the DAC's full scale (±40 N·m needs 2^-9,
+        ±80 N·m 2^-8, ±120 N 2^-8)."""
+        return {1: 12, 2: 13, 3: 14}[axis]
+
+
+def constants_for_include(c: AxisConstants) -> dict[str, int]:
+    if not 0 < c.cw_q < 32768 or not 0 < c.cr_q < 32768:
+        raise ValueError(f"control rate {c.rate_hz} Hz is out of the firmware's range")
+    return {
+        "RATE_HZ": c.rate_hz, "H_Q29_LO": c.h_q29 & 0xFFFF, "H_Q29_HI": c.h_q29 >> 16,
+        "CW_Q": c.cw_q, "CR_Q": c.cr_q, "GMS_Q": c.gms_q, "GP0_Q": c.gp0_q,
+        "DAC_K1": c.dac_k(1), "DAC_K2": c.dac_k(2), "DAC_K3": c.dac_k(3),
+    }
+
+
+# ---- the parameter set ---------------------------------------------------------------------
+@dataclass
+class ParamSet:
+    """The impedance parameters as the firmware stores them (all counts; see formats)."""
+
+    x0: tuple[int, int, int] = (0, 0, 0)
+    k_diag: tuple[int, int, int] = (0, 0, 0)  # k11 k22 k33
+    k_off: tuple[int, int, int] = (0, 0, 0)  # k12 k13 k23
+    b: int = 0
+    elim: int = 0
+    flags: int = 0
+    force: tuple[int, int, int] = (0, 0, 0)
+    obs_c: tuple[tuple[int, int, int], tuple[int, int, int]] = ((0, 0, 0), (0, 0, 0))
+    obs_iota: tuple[int, int] = (64, 64)
+    obs_gain: tuple[int, int] = (0, 0)
+    rate_limit: int = 4095
+    torque_limit: int = 2047
+
+    def records(self) -> list[tuple[int, int, int]]:
+        """The ten 3 × s16 records, in PARAM_RECORDS order."""
+        return [
+            self.x0, self.k_diag, self.k_off, (self.b, self.elim, self.flags), self.force,
+            self.obs_c[0], (self.obs_iota[0], self.obs_gain[0], 0),
+            self.obs_c[1], (self.obs_iota[1], self.obs_gain[1], 0),
+            (self.rate_limit, self.torque_limit, 0),
+        ]
+
+    def to_bytes(self) -> bytes:
+        out = bytearray()
+        for rec in self.records():
+            for v in rec:
+                out += (v & 0xFFFF).to_bytes(2, "little")
+        return bytes(out)
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> ParamSet:
+        v = [s16(int.from_bytes(data[i:i + 2], "little")) for i in range(0, 60, 2)]
+        r = [tuple(v[i:i + 3]) for i in range(0, 30, 3)]
+        return cls(
+            x0=r[0], k_diag=r[1], k_off=r[2], b=r[3][0], elim=r[3][1], flags=r[3][2] & 0xFFFF,
+            force=r[4], obs_c=(r[5], r[7]), obs_iota=(r[6][0], r[8][0]),
+            obs_gain=(r[6][1], r[8][1]), rate_limit=r[9][0], torque_limit=r[9][1],
+        )
+
+
+# ---- one tick ------------------------------------------------------------------------------
+@dataclass
+class TickInputs:
+    th: int  # u16 azimuth count
+    ph: int  # u16 elevation count (binary angle)
+    rho: int  # u16 extension count (2^-14 m)
+    dq: int  # s16 own count change over the last tick
+    prev: int = 0  # s16 previous torque command (DAC counts − 2048)
+
+
+@dataclass
+class TickTrace:
+    """Every intermediate, named as in the firmware's RAM, for routine-level comparison."""
+
+    s_th: int = 0
+    c_th: int = 0
+    s_ph: int = 0
+    c_ph: int = 0
+    cc: int = 0
+    cs: int = 0
+    rc: int = 0
+    x: list[int] = field(default_factory=list)
+    e: list[int] = field(default_factory=list)
+    f32: list[int] = field(default_factory=list)
+    f: list[int] = field(default_factory=list)
+    p: int = 0
+    tau32: int = 0
+    tau16: int = 0
+    counts: int = 0
+    dac: int = 0
+
+
+def obstacle_force(x: list[int], c: tuple[int, int, int], iota: int, gain: int) -> list[int]:
+    """Contribution of one hill to the force accumulators (2^-22 N), or zeros outside it.
+
+    Hills reach at most 0.5 m (ι ≥ 4 m⁻²): offsets are kept to 2^-16 m.
+    """
+    d32 = [sat32(x[j] - (c[j] << 15)) for j in range(3)]
+    if any(not -(1 << 28) <= v < 1 << 28 for v in d32):
+        return [0, 0, 0]
+    d = [rnd16s(v, 13) for v in d32]
+    d2 = sat32(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if d2 >= 1 << 30:
+        return [0, 0, 0]
+    d2_16 = rnd16s(d2, 15)
+    u32 = d2_16 * iota
+    if not 0 <= u32 < 1 << 23:  # a non-positive ι (refused at acceptance) counts as outside
+        return [0, 0, 0]
+    u = rnd(u32, 8)
+    if u >= 32767:
+        return [0, 0, 0]
+    om = 32767 - u
+    w = rnd16s(om * om, 15)
+    wd = [rnd16s(w * d[j], 15) for j in range(3)]
+    return [sat32((gain * wd[j]) << 4) for j in range(3)]
+
+
+def tick(axis: int, inp: TickInputs, p: ParamSet, c: AxisConstants) -> TickTrace:
+    """One control tick of axis 1 (θ), 2 (φ) or 3 (r): returns the DAC value and every
+    intermediate."""
+    t = TickTrace()
+    r = inp.rho & 0xFFFF
+    if r > 32767:
+        r = 32767
+    t.s_th, t.c_th = sin16(inp.th), cos16(inp.th)
+    t.s_ph, t.c_ph = sin16(inp.ph), cos16(inp.ph)
+    t.cc = rnd16s(t.c_ph * t.c_th, 15)
+    t.cs = rnd16s(t.c_ph * t.s_th, 15)
+    t.rc = rnd16s(r * t.c_ph, 15)
+    t.x = [r * t.cc, r * t.cs, c.h_q29 + r * t.s_ph]
+    # stiffness with a clamped error
+    lim = max(0, p.elim) << 15
+    e32 = [max(-lim, min(lim, sat32((p.x0[j] << 15) - t.x[j]))) for j in range(3)]
+    t.e = [rnd16s(v, 11) for v in e32]
+    k11, k22, k33 = p.k_diag
+    k12, k13, k23 = p.k_off
+    kmat = ((k11, k12, k13), (k12, k22, k23), (k13, k23, k33))
+    f32 = [0, 0, 0]
+    for i in range(3):
+        for j in range(3):
+            f32[i] = sat32(f32[i] + kmat[i][j] * t.e[j])
+    for o, bit in ((0, FLAG_OBS0), (1, FLAG_OBS1)):
+        if p.flags & bit:
+            fo = obstacle_force(t.x, p.obs_c[o], p.obs_iota[o], p.obs_gain[o])
+            f32 = [sat32(f32[j] + fo[j]) for j in range(3)]
+    f32 = [sat32(f32[j] + (p.force[j] << 15)) for j in range(3)]
+    t.f32 = f32
+    f = [rnd16s(v, 15) for v in f32]
+    t.f = f
+    # this axis's column: unit direction ĵ, lever |j|, speed along it, torque
+    if axis == 1:
+        p32 = sat32(t.c_th * f[1] - t.s_th * f[0])
+        omega = rnd16s(inp.dq * c.cw_q, 8)
+        v = rnd16s(t.rc * omega, 13)
+    elif axis == 2:
+        hz = rnd16s(sat32(t.c_th * f[0] + t.s_th * f[1]), 15)
+        p32 = sat32(t.c_ph * f[2] - t.s_ph * hz)
+        omega = rnd16s(inp.dq * c.cw_q, 8)
+        v = rnd16s(r * omega, 13)
+    else:
+        p32 = sat32(sat32(t.cc * f[0] + t.cs * f[1]) + t.s_ph * f[2])
+        v = rnd16s(inp.dq * c.cr_q, 8)
+    p32 = sat32(p32 - sat32((p.b * v) << 2))
+    if axis == 3:
+        tau32 = p32
+        if p.flags & FLAG_GRAVITY:
+            tau32 = sat32(tau32 + t.s_ph * c.gms_q)
+    else:
+        t.p = rnd16s(p32, 15)
+        lever = t.rc if axis == 1 else r
+        tau32 = lever * t.p
+        if axis == 2 and p.flags & FLAG_GRAVITY:
+            tau32 = sat32(sat32(tau32 + t.rc * c.gms_q) + t.c_ph * c.gp0_q)
+    t.tau32 = tau32
+    t.tau16 = rnd16s(tau32, c.tau_shift(axis))
+    counts = rnd16s(t.tau16 * c.dac_k(axis), 16)
+    tl = max(0, min(2047, p.torque_limit))
+    counts = max(-tl, min(tl, counts))
+    rl = max(0, p.rate_limit)
+    counts = max(inp.prev - rl, min(inp.prev + rl, counts))
+    t.counts = counts
+    t.dac = 2048 + counts
+    return t

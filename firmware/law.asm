@@ -1,0 +1,582 @@
+; law.asm -- the impedance law of one axis, in fixed point (formats: impctl.firmware.formats).
+;
+;   tau_i = lever_i * ( j_i . (K (X0 - X)clamped + sum of hills + F) - b * v_i )  (+ g_i(q))
+;
+; X = L(q) from the joint counts, j_i the unit direction of this axis's Jacobian column,
+; lever_i its length (r cos(phi), r, 1), v_i = lever_i * qdot_i the end-point speed along it.
+; Because the spherical arm's Jacobian columns are mutually orthogonal, isotropic damping
+; b (V0 - V) needs only this axis's own rate: j_i . V = lever_i * qdot_i.
+
+; ---------------------------------------------------------------------------------------------
+; law -- compute this tick's torque command.
+;   in:       in_th, in_ph, in_rho (joint counts), in_dq (own count change), prev_counts,
+;             axis_no (1..3), IX -> parameter set (P_* offsets)
+;   out:      v_counts (s16, DAC counts - 2048, limited), v_dac (12-bit), intermediates v_*
+;   clobbers: AF, BC, DE, HL, IY
+;   T-states: see `impctl cycles` (routine "law")
+; ---------------------------------------------------------------------------------------------
+law:
+        ld hl, (in_rho)
+        bit 7, h
+        jr z, law_r
+        ld hl, 7FFFh
+law_r:
+        ld (v_r), hl
+        ld hl, (in_th)
+        call sin16
+        ld (v_sth), hl
+        ld hl, (in_th)
+        call cos16
+        ld (v_cth), hl
+        ld hl, (in_ph)
+        call sin16
+        ld (v_sph), hl
+        ld hl, (in_ph)
+        call cos16
+        ld (v_cph), hl
+        ld hl, (v_cph)
+        ld de, (v_cth)
+        call mul16s
+        call rnd15
+        ld (v_cc), hl
+        ld hl, (v_cph)
+        ld de, (v_sth)
+        call mul16s
+        call rnd15
+        ld (v_cs), hl
+        ld hl, (v_r)
+        ld de, (v_cph)
+        call mul16s
+        call rnd15
+        ld (v_rc), hl
+        ; X = (r cc, r cs, h + r sin phi), Q3.29
+        ld hl, (v_r)
+        ld de, (v_cc)
+        call mul16s
+        ld (v_x), hl
+        ld (v_x+2), de
+        ld hl, (v_r)
+        ld de, (v_cs)
+        call mul16s
+        ld (v_x+4), hl
+        ld (v_x+6), de
+        ld hl, (v_r)
+        ld de, (v_sph)
+        call mul16s
+        ld bc, H_Q29_LO
+        add hl, bc
+        ld (v_x+8), hl
+        ex de, hl
+        ld bc, H_Q29_HI
+        adc hl, bc
+        ld (v_x+10), hl
+        ; the error clamp: lim = max(0, elim) << 15, nlim = -lim
+        ld l, (ix+P_ELIM)
+        ld h, (ix+P_ELIM+1)
+        bit 7, h
+        jr z, law_lim
+        ld hl, 0
+law_lim:
+        call s16_shl15
+        ld (v_lim), hl
+        ld (v_lim+2), de
+        call neg32
+        ld (v_nlim), hl
+        ld (v_nlim+2), de
+        ; e = rnd11(clamp(X0 - X))
+        ld l, (ix+P_X0)
+        ld h, (ix+P_X0+1)
+        ld iy, v_x
+        call err_j
+        ld (v_e), hl
+        ld l, (ix+P_X0+2)
+        ld h, (ix+P_X0+3)
+        ld iy, v_x+4
+        call err_j
+        ld (v_e+2), hl
+        ld l, (ix+P_X0+4)
+        ld h, (ix+P_X0+5)
+        ld iy, v_x+8
+        call err_j
+        ld (v_e+4), hl
+        ; F32 = K e  (K symmetric: diag k11 k22 k33, off k12 k13 k23)
+        ld hl, v_f32
+        ld b, 12
+        xor a
+law_clr:
+        ld (hl), a
+        inc hl
+        djnz law_clr
+        ld iy, v_f32
+        ld l, (ix+P_KD)
+        ld h, (ix+P_KD+1)
+        ld de, (v_e)
+        call mul16s
+        call acc_add
+        ld l, (ix+P_KO)
+        ld h, (ix+P_KO+1)
+        ld de, (v_e+2)
+        call mul16s
+        call acc_add
+        ld l, (ix+P_KO+2)
+        ld h, (ix+P_KO+3)
+        ld de, (v_e+4)
+        call mul16s
+        call acc_add
+        ld iy, v_f32+4
+        ld l, (ix+P_KO)
+        ld h, (ix+P_KO+1)
+        ld de, (v_e)
+        call mul16s
+        call acc_add
+        ld l, (ix+P_KD+2)
+        ld h, (ix+P_KD+3)
+        ld de, (v_e+2)
+        call mul16s
+        call acc_add
+        ld l, (ix+P_KO+4)
+        ld h, (ix+P_KO+5)
+        ld de, (v_e+4)
+        call mul16s
+        call acc_add
+        ld iy, v_f32+8
+        ld l, (ix+P_KO+2)
+        ld h, (ix+P_KO+3)
+        ld de, (v_e)
+        call mul16s
+        call acc_add
+        ld l, (ix+P_KO+4)
+        ld h, (ix+P_KO+5)
+        ld de, (v_e+2)
+        call mul16s
+        call acc_add
+        ld l, (ix+P_KD+4)
+        ld h, (ix+P_KD+5)
+        ld de, (v_e+4)
+        call mul16s
+        call acc_add
+        ; obstacle hills
+        ld a, (ix+P_FLAGS)
+        and FLAG_OBS0
+        jr z, law_no_ob0
+        push ix
+        pop hl
+        ld de, P_O0C
+        add hl, de
+        call obstacle
+law_no_ob0:
+        ld a, (ix+P_FLAGS)
+        and FLAG_OBS1
+        jr z, law_no_ob1
+        push ix
+        pop hl
+        ld de, P_O1C
+        add hl, de
+        call obstacle
+law_no_ob1:
+        ; the commanded force
+        ld l, (ix+P_FORCE)
+        ld h, (ix+P_FORCE+1)
+        call s16_shl15
+        ld iy, v_f32
+        call acc_add
+        ld l, (ix+P_FORCE+2)
+        ld h, (ix+P_FORCE+3)
+        call s16_shl15
+        ld iy, v_f32+4
+        call acc_add
+        ld l, (ix+P_FORCE+4)
+        ld h, (ix+P_FORCE+5)
+        call s16_shl15
+        ld iy, v_f32+8
+        call acc_add
+        ; F16 = rnd15(F32)
+        ld iy, v_f32
+        call ld_acc
+        call rnd15
+        ld (v_f), hl
+        ld iy, v_f32+4
+        call ld_acc
+        call rnd15
+        ld (v_f+2), hl
+        ld iy, v_f32+8
+        call ld_acc
+        call rnd15
+        ld (v_f+4), hl
+        ld a, (axis_no)
+        cp 1
+        jp z, law_ax1
+        cp 2
+        jp z, law_ax2
+        ; ---- axis 3 (extension): p = u . F, v = rdot ----
+        ld hl, (v_cc)
+        ld de, (v_f)
+        call mul16s
+        ld iy, v_acc
+        call st_acc
+        ld hl, (v_cs)
+        ld de, (v_f+2)
+        call mul16s
+        call acc_add
+        ld hl, (v_sph)
+        ld de, (v_f+4)
+        call mul16s
+        call acc_add
+        ld hl, (in_dq)
+        ld de, CR_Q
+        call mul16s
+        call rnd8
+        ld (v_v), hl
+        jp law_damp
+law_ax1:        ; ---- axis 1 (azimuth): p = c_th F_y - s_th F_x, v = r cos(phi) omega ----
+        ld hl, (v_cth)
+        ld de, (v_f+2)
+        call mul16s
+        ld iy, v_acc
+        call st_acc
+        ld hl, (v_sth)
+        ld de, (v_f)
+        call mul16s
+        call acc_sub
+        ld hl, (in_dq)
+        ld de, CW_Q
+        call mul16s
+        call rnd8
+        ex de, hl
+        ld hl, (v_rc)
+        call mul16s
+        call rnd13
+        ld (v_v), hl
+        jp law_damp
+law_ax2:        ; ---- axis 2 (elevation): p = c_ph F_z - s_ph (c_th F_x + s_th F_y) ----
+        ld hl, (v_cth)
+        ld de, (v_f)
+        call mul16s
+        ld iy, v_acc
+        call st_acc
+        ld hl, (v_sth)
+        ld de, (v_f+2)
+        call mul16s
+        call acc_add
+        call ld_acc
+        call rnd15
+        ex de, hl
+        ld hl, (v_sph)
+        call mul16s
+        ld iy, v_t32
+        call st_acc
+        ld hl, (v_cph)
+        ld de, (v_f+4)
+        call mul16s
+        ld iy, v_acc
+        call st_acc
+        ld iy, v_t32
+        call ld_acc
+        ld iy, v_acc
+        call acc_sub
+        ld hl, (in_dq)
+        ld de, CW_Q
+        call mul16s
+        call rnd8
+        ex de, hl
+        ld hl, (v_r)
+        call mul16s
+        call rnd13
+        ld (v_v), hl
+law_damp:       ; p32 -= sat32((b v) << 2)
+        ld l, (ix+P_B)
+        ld h, (ix+P_B+1)
+        ld de, (v_v)
+        call mul16s
+        ld b, 2
+        call shl_sat
+        ld iy, v_acc
+        call acc_sub
+        ld a, (axis_no)
+        cp 3
+        jr nz, law_lever
+        ld a, (ix+P_FLAGS)
+        and FLAG_GRAVITY
+        jr z, law_tau
+        ld hl, (v_sph)
+        ld de, GMS_Q
+        call mul16s
+        ld iy, v_acc
+        call acc_add
+        jr law_tau
+law_lever:      ; tau32 = lever * rnd15(p32)
+        call ld_acc
+        call rnd15
+        ld (v_p), hl
+        ex de, hl
+        ld hl, (v_rc)
+        ld a, (axis_no)
+        cp 1
+        jr z, law_lever1
+        ld hl, (v_r)
+law_lever1:
+        call mul16s
+        ld iy, v_acc
+        call st_acc
+        ld a, (axis_no)
+        cp 2
+        jr nz, law_tau
+        ld a, (ix+P_FLAGS)
+        and FLAG_GRAVITY
+        jr z, law_tau
+        ld hl, (v_rc)
+        ld de, GMS_Q
+        call mul16s
+        call acc_add
+        ld hl, (v_cph)
+        ld de, GP0_Q
+        call mul16s
+        call acc_add
+law_tau:        ; to DAC counts
+        ld iy, v_acc
+        call ld_acc
+        ld (v_tau32), hl
+        ld (v_tau32+2), de
+        ld a, (axis_no)
+        cp 1
+        jr nz, law_tau2
+        call rnd12
+        ld de, DAC_K1
+        jr law_dac
+law_tau2:
+        cp 2
+        jr nz, law_tau3
+        call rnd13
+        ld de, DAC_K2
+        jr law_dac
+law_tau3:
+        call rnd14
+        ld de, DAC_K3
+law_dac:
+        ld (v_tau16), hl
+        call mul16s
+        call rnd16
+        push hl                 ; counts
+        ld l, (ix+P_TL)
+        ld h, (ix+P_TL+1)
+        ld de, 2047
+        call clamp_u
+        ex de, hl               ; DE = torque limit, 0..2047
+        pop hl
+        call clamp16
+        ld de, (prev_counts)
+        or a
+        sbc hl, de              ; change from the previous command (|.| <= 4094)
+        push hl
+        ld l, (ix+P_RL)
+        ld h, (ix+P_RL+1)
+        ld de, 4095
+        call clamp_u
+        ex de, hl               ; DE = rate limit, 0..4095
+        pop hl
+        call clamp16
+        ld de, (prev_counts)
+        add hl, de
+        ld (v_counts), hl
+        ld de, 2048
+        add hl, de
+        ld (v_dac), hl
+        ret
+
+; ---------------------------------------------------------------------------------------------
+; clamp_u -- clamp HL (s16) to [0, DE].  in: HL, DE >= 0;  out: HL;  clobbers: AF
+; ---------------------------------------------------------------------------------------------
+clamp_u:
+        bit 7, h
+        jr z, cu_pos
+        ld hl, 0
+        ret
+cu_pos:
+        push hl
+        or a
+        sbc hl, de
+        pop hl
+        ret c
+        ex de, hl
+        ret
+
+; ---------------------------------------------------------------------------------------------
+; err_j -- one component of the clamped equilibrium error.
+;   in: HL = X0_j (Q2.14), IY -> X_j (Q3.29);  out: HL = e_j (2^-18 m)
+;   clobbers: AF, BC, DE;  uses v_lim, v_nlim
+; ---------------------------------------------------------------------------------------------
+err_j:
+        call s16_shl15
+        call sub32_iy
+        call clamp_lim
+        jp rnd11
+
+; ---------------------------------------------------------------------------------------------
+; clamp_lim -- clamp DE:HL (s32) to [v_nlim, v_lim].  clobbers: AF, BC
+; ---------------------------------------------------------------------------------------------
+clamp_lim:
+        bit 7, d
+        jr nz, cl_neg
+        push de
+        push hl
+        ld bc, (v_lim)
+        or a
+        sbc hl, bc
+        ex de, hl
+        ld bc, (v_lim+2)
+        sbc hl, bc
+        pop hl
+        pop de
+        ret m
+        ld hl, (v_lim)
+        ld de, (v_lim+2)
+        ret
+cl_neg:
+        push de
+        push hl
+        ld bc, (v_lim)
+        add hl, bc
+        ex de, hl
+        ld bc, (v_lim+2)
+        adc hl, bc
+        pop hl
+        pop de
+        ret p
+        ld hl, (v_nlim)
+        ld de, (v_nlim+2)
+        ret
+
+; ---------------------------------------------------------------------------------------------
+; obstacle -- add one hill's force  gain (1 - |d|^2 iota)^2 d  to v_f32, d = X - c.
+;   in:       HL -> hill record: centre (3 x Q2.14), iota (2^-6 1/m^2), gain (2^-2 N/m)
+;   out:      v_f32 += force (2^-22 N), unchanged outside the hill (|d| >= 0.5 m on an axis,
+;             |d|^2 >= 0.25 m^2, or |d|^2 iota >= 1)
+;   clobbers: AF, BC, DE, HL, IY
+; ---------------------------------------------------------------------------------------------
+obstacle:
+        ld (v_obp), hl
+        ld iy, (v_obp)
+        ld l, (iy+0)
+        ld h, (iy+1)
+        ld de, v_x
+        ld bc, v_d
+        call ob_dj
+        ret nz
+        ld iy, (v_obp)
+        ld l, (iy+2)
+        ld h, (iy+3)
+        ld de, v_x+4
+        ld bc, v_d+2
+        call ob_dj
+        ret nz
+        ld iy, (v_obp)
+        ld l, (iy+4)
+        ld h, (iy+5)
+        ld de, v_x+8
+        ld bc, v_d+4
+        call ob_dj
+        ret nz
+        ld hl, 0
+        ld (v_d2), hl
+        ld (v_d2+2), hl
+        ld iy, v_d2
+        ld hl, (v_d)
+        ld d, h
+        ld e, l
+        call mul16s
+        call acc_add
+        ld hl, (v_d+2)
+        ld d, h
+        ld e, l
+        call mul16s
+        call acc_add
+        ld hl, (v_d+4)
+        ld d, h
+        ld e, l
+        call mul16s
+        call acc_add
+        ld a, (v_d2+3)
+        cp 40h
+        ret nc                  ; |d|^2 >= 0.25 m^2
+        call ld_acc
+        call rnd15              ; d2 (2^-17 m^2)
+        ld iy, (v_obp)
+        ld e, (iy+6)
+        ld d, (iy+7)
+        call mul16s             ; u32 = d2 * iota (2^-23)
+        ld a, d
+        or a
+        ret nz                  ; negative or >= 2^24
+        bit 7, e
+        ret nz                  ; >= 2^23: u >= 1
+        call rnd8               ; u (Q1.15)
+        ex de, hl
+        ld hl, 7FFFh
+        or a
+        sbc hl, de              ; om = 32767 - u
+        ret z
+        ret m
+        ld d, h
+        ld e, l
+        call mul16s
+        call rnd15
+        ld (v_w), hl            ; w = (1 - u)^2
+        ld hl, v_d
+        ld (v_obd), hl
+        ld hl, v_f32
+        ld (v_obf), hl
+        ld b, 3
+ob_force:
+        push bc
+        ld hl, (v_obd)
+        ld e, (hl)
+        inc hl
+        ld d, (hl)
+        inc hl
+        ld (v_obd), hl
+        ld hl, (v_w)
+        call mul16s
+        call rnd15              ; wd_j (2^-16 m)
+        ex de, hl
+        ld iy, (v_obp)
+        ld l, (iy+8)
+        ld h, (iy+9)
+        call mul16s             ; gain * wd (2^-18 N)
+        ld b, 4
+        call shl_sat
+        ld iy, (v_obf)
+        call acc_add
+        ld bc, 4
+        add iy, bc
+        ld (v_obf), iy
+        pop bc
+        djnz ob_force
+        ret
+
+; ob_dj -- d_j = rnd13(X_j - (c_j << 15)) into (BC); NZ if |X_j - c_j| >= 0.5 m.
+;   in: HL = c_j, DE -> X_j, BC -> d slot;  clobbers: AF, DE, HL, IY, v_t32
+ob_dj:
+        push bc
+        push de
+        call s16_shl15
+        ld iy, v_t32
+        call st_acc
+        pop iy
+        call ld_acc
+        ld iy, v_t32
+        call sub32_iy
+        pop bc
+        ld a, d
+        add a, 10h
+        and 0E0h
+        ret nz
+        push bc
+        call rnd13
+        pop bc
+        ld a, l
+        ld (bc), a
+        inc bc
+        ld a, h
+        ld (bc), a
+        xor a
+        ret

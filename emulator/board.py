@@ -220,6 +220,13 @@ class Board:
             if self.config.watchdog_resets:
                 self.reset()
 
+    def resync_timer(self) -> None:
+        """After the CPU was driven directly (tests): drop timer edges that passed meanwhile."""
+        budget = self.config.budget_t
+        self._next_edge = (self.core.t // budget + 1) * budget
+        self._timer_pending = False
+        self.last_kick = self.core.t
+
     def reset(self) -> None:
         """Board reset: CPU and CAN controller; RAM keeps its contents (as static RAM does)."""
         self.resets += 1

@@ -238,6 +238,9 @@ class CppCore(Core):
     def write_ram(self, addr: int, value: int) -> None:
         self.m.memory[addr] = value
 
+    def write_block(self, addr: int, data: bytes) -> None:
+        self.m.set_memory_block(addr, data)
+
 
 class PyCore(Core):
     """The ``z80-python`` core (``Z80CPU``), stepped one instruction at a time."""
@@ -324,6 +327,9 @@ class PyCore(Core):
 
     def write_ram(self, addr: int, value: int) -> None:
         self.mem[addr] = value
+
+    def write_block(self, addr: int, data: bytes) -> None:
+        self.mem[addr : addr + len(data)] = data
 
 
 CORES = {"z80": CppCore, "z80-python": PyCore}

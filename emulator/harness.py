@@ -45,9 +45,7 @@ class AxisHarness:
 
     # -- memory ----------------------------------------------------------------------------
     def poke(self, name: str, data: bytes, offset: int = 0) -> None:
-        base = self.sym[name] + offset
-        for i, b in enumerate(data):
-            self.board.core.write_ram(base + i, b)
+        self.board.core.write_block(self.sym[name] + offset, data)
 
     def peek(self, name: str, n: int = 2, offset: int = 0) -> bytes:
         return self.board.read_ram(self.sym[name] + offset, n)
@@ -75,6 +73,8 @@ class AxisHarness:
         if not self.board._done:
             raise RuntimeError(f"{routine} did not return within {limit_t} T")
         self.board._done = False
+        core.jump(self.sym["main"], hw.STACK_TOP)  # back to the idle loop (it re-enables EI)
+        self.board.resync_timer()
         out_hl = int.from_bytes(self.peek("tc_out_hl"), "little")
         out_de = int.from_bytes(self.peek("tc_out_de"), "little")
         return RoutineResult(out_hl, out_de, core.t - t0)
@@ -95,15 +95,17 @@ class AxisHarness:
         self.poke("last_pos", _u16(own - inp.dq))
         self.poke("prev_counts", _u16(inp.prev))
         p_u = int.from_bytes(self.peek("p_u"), "little")
-        data = params.to_bytes()
-        for i, b in enumerate(data):
-            self.board.core.write_ram(p_u + i, b)
+        self.board.core.write_block(p_u, params.to_bytes())
         self.poke("fresh", b"\x00")
         self.board.encoder = own & 0xFFFF
         n = len(self.board.ticks)
         budget = self.board.config.budget_t
-        while len(self.board.ticks) <= n or self.board.ticks[n].done_t is None:
+        for _ in range(4):
+            if len(self.board.ticks) > n and self.board.ticks[n].done_t is not None:
+                break
             self.board.run_until(self.board.t + budget)
+        else:
+            raise RuntimeError(f"axis {self.node}: the tick did not complete")
         return self.board.dac
 
     def trace(self) -> golden.TickTrace:

@@ -65,6 +65,11 @@ v_tau32         EQU RAM_START + 0x9A
 v_tau16         EQU RAM_START + 0x9E
 v_counts        EQU RAM_START + 0xA0
 v_dac           EQU RAM_START + 0xA2
+m_a             EQU RAM_START + 0xA4    ; mul16s operands and partial products
+m_b             EQU RAM_START + 0xA6
+m_r             EQU RAM_START + 0xA8
+m_m             EQU RAM_START + 0xAA
+m_t             EQU RAM_START + 0xAC
 tc_target       EQU RAM_START + 0xB0    ; test_entry arguments and results
 tc_hl           EQU RAM_START + 0xB2
 tc_de           EQU RAM_START + 0xB4

@@ -46,7 +46,7 @@ FORMATS: dict[str, Q] = {q.name: q for q in [
     Q("iota", "s16", 2.0**-6, "1/m²", "command", "1/R² of a hill, 256..25600 (R 0.05–0.5 m)"),
     Q("gain", "s16", 2.0**-2, "N/m", "command", "6A/R² of an obstacle hill"),
     Q("d", "s16", 2.0**-16, "m", "X − c rounded", "offset from an obstacle centre (< 0.5 m)"),
-    Q("d2", "s16", 2.0**-17, "m²", "|d|² rounded", ""),
+    Q("d2", "s16", 2.0**-19, "m²", "|d|² rounded", "2^-17 m² when |d|² ≥ 0.0625 m²"),
     Q("u", "s16", 2.0**-15, "1", "d²·ι", "normalised distance², < 1 inside"),
     Q("w", "s16", 2.0**-15, "1", "(1 − u)²", ""),
     Q("wd", "s16", 2.0**-16, "m", "w·d rounded", ""),

@@ -74,6 +74,15 @@ def render_tables() -> str:
              "sin_table:\n"]
     for i in range(0, len(SIN_TABLE), 8):
         lines.append("        DW " + ", ".join(str(v) for v in SIN_TABLE[i:i + 8]) + "\n")
+    # Quarter squares floor(n^2 / 4), n = 0..511, low and high bytes on their own
+    # page-aligned 512-byte tables, for the quarter-square multiply.
+    qs = [n * n // 4 for n in range(512)]
+    lines.append("; floor(n*n/4) for n = 0..511: low bytes at qs_lo, high bytes at qs_hi\n")
+    lines.append("        DS (256 - ($ & 255)) & 255, 0FFh\n")
+    for name, part in (("qs_lo", [v & 0xFF for v in qs]), ("qs_hi", [v >> 8 for v in qs])):
+        lines.append(f"{name}:\n")
+        for i in range(0, 512, 16):
+            lines.append("        DB " + ", ".join(str(v) for v in part[i:i + 16]) + "\n")
     return "".join(lines)
 
 

@@ -218,11 +218,18 @@ def obstacle_force(x: list[int], c: tuple[int, int, int], iota: int, gain: int) 
     d2 = sat32(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
     if d2 >= 1 << 30:
         return [0, 0, 0]
-    d2_16 = rnd16s(d2, 15)
-    u32 = d2_16 * iota
-    if not 0 <= u32 < 1 << 23:  # a non-positive ι (refused at acceptance) counts as outside
-        return [0, 0, 0]
-    u = rnd(u32, 8)
+    if d2 < 1 << 28:  # |d| < 0.25 m: keep two more bits of |d|² (small hills need them)
+        d2_16 = rnd16s(d2, 13)
+        u32 = d2_16 * iota
+        if not 0 <= u32 < 1 << 25:  # a non-positive ι (refused at acceptance): outside
+            return [0, 0, 0]
+        u = rnd(u32, 10)
+    else:
+        d2_16 = rnd16s(d2, 15)
+        u32 = d2_16 * iota
+        if not 0 <= u32 < 1 << 23:
+            return [0, 0, 0]
+        u = rnd(u32, 8)
     if u >= 32767:
         return [0, 0, 0]
     om = 32767 - u
@@ -290,10 +297,12 @@ def tick(axis: int, inp: TickInputs, p: ParamSet, c: AxisConstants) -> TickTrace
     t.tau32 = tau32
     t.tau16 = rnd16s(tau32, c.tau_shift(axis))
     counts = rnd16s(t.tau16 * c.dac_k(axis), 16)
+    # rate limit first, then the torque limit: the output never exceeds the torque limit
+    counts = max(-4096, min(4096, counts))
+    rl = max(0, min(4095, p.rate_limit))
+    counts = max(inp.prev - rl, min(inp.prev + rl, counts))
     tl = max(0, min(2047, p.torque_limit))
     counts = max(-tl, min(tl, counts))
-    rl = max(0, p.rate_limit)
-    counts = max(inp.prev - rl, min(inp.prev + rl, counts))
     t.counts = counts
     t.dac = 2048 + counts
     return t

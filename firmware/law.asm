@@ -356,17 +356,11 @@ law_dac:
         ld (v_tau16), hl
         call mul16s
         call rnd16
-        push hl                 ; counts
-        ld l, (ix+P_TL)
-        ld h, (ix+P_TL+1)
-        ld de, 2047
-        call clamp_u
-        ex de, hl               ; DE = torque limit, 0..2047
-        pop hl
-        call clamp16
+        ld de, 4096
+        call clamp16            ; |counts| <= 4096 first, so that the change below fits
         ld de, (prev_counts)
         or a
-        sbc hl, de              ; change from the previous command (|.| <= 4094)
+        sbc hl, de              ; change from the previous command
         push hl
         ld l, (ix+P_RL)
         ld h, (ix+P_RL+1)
@@ -376,7 +370,15 @@ law_dac:
         pop hl
         call clamp16
         ld de, (prev_counts)
-        add hl, de
+        add hl, de              ; rate-limited command
+        push hl
+        ld l, (ix+P_TL)
+        ld h, (ix+P_TL+1)
+        ld de, 2047
+        call clamp_u
+        ex de, hl               ; DE = torque limit, 0..2047
+        pop hl
+        call clamp16            ; the output never exceeds the torque limit
         ld (v_counts), hl
         ld de, 2048
         add hl, de
@@ -498,6 +500,20 @@ obstacle:
         ld a, (v_d2+3)
         cp 40h
         ret nc                  ; |d|^2 >= 0.25 m^2
+        cp 10h
+        jr nc, ob_far           ; |d|^2 >= 0.0625 m^2
+        call ld_acc
+        call rnd13              ; d2 (2^-19 m^2): small hills keep two more bits
+        ld iy, (v_obp)
+        ld e, (iy+6)
+        ld d, (iy+7)
+        call mul16s             ; u32 = d2 * iota (2^-25)
+        ld a, d
+        cp 2
+        ret nc                  ; negative, or >= 2^25: u >= 1
+        call rnd10              ; u (Q1.15)
+        jr ob_u
+ob_far:
         call ld_acc
         call rnd15              ; d2 (2^-17 m^2)
         ld iy, (v_obp)
@@ -510,6 +526,7 @@ obstacle:
         bit 7, e
         ret nz                  ; >= 2^23: u >= 1
         call rnd8               ; u (Q1.15)
+ob_u:
         ex de, hl
         ld hl, 7FFFh
         or a

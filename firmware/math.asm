@@ -6,13 +6,175 @@
 ; (impctl.firmware.golden) mirrors each routine; tests compare them bit for bit.
 
 ; ---------------------------------------------------------------------------------------------
-; mul16s -- signed 16 x 16 -> 32 multiply (sign-magnitude around an unsigned shift-add).
+; mul16s -- signed 16 x 16 -> 32 multiply by quarter squares.
+;   The unsigned product of the two 16-bit patterns is built from four 8 x 8 products, each
+;   x*y = floor((x+y)^2/4) - floor((x-y)^2/4) from the generated qs_lo/qs_hi tables; the
+;   signed product then subtracts b << 16 when a < 0 and a << 16 when b < 0.
+;   in:       HL = a, DE = b
+;   out:      DE:HL = a * b (exact)
+;   clobbers: AF, BC
+;   T-states: see `impctl cycles` (about 40 % of mul16s_shift's)
+; ---------------------------------------------------------------------------------------------
+mul16s:
+        ld (m_a), hl
+        ld (m_b), de
+        ld a, l
+        ld c, e
+        ld b, a                 ; ---- quarter-square 8 x 8: A = x, C = y -> DE = x*y
+        add a, c
+        ld l, a
+        ld a, qs_lo >> 8
+        adc a, 0
+        ld h, a                 ; HL -> qs_lo[x + y]
+        ld e, (hl)
+        inc h
+        inc h                   ; -> qs_hi[x + y]
+        ld d, (hl)
+        ld a, b
+        sub c
+        jr nc, mq_p0
+        neg
+mq_p0:
+        ld l, a
+        ld h, qs_lo >> 8        ; -> qs_lo[|x - y|]
+        ld a, e
+        sub (hl)
+        ld e, a
+        inc h
+        inc h
+        ld a, d
+        sbc a, (hl)
+        ld d, a                 ; DE = qs[x + y] - qs[|x - y|]
+        ld a, e
+        ld (m_r), a             ; byte 0 of the product
+        ld a, d
+        ld (m_t), a
+        ld a, (m_b)
+        ld c, a
+        ld a, (m_a+1)
+        ld b, a                 ; ---- quarter-square 8 x 8: A = x, C = y -> DE = x*y
+        add a, c
+        ld l, a
+        ld a, qs_lo >> 8
+        adc a, 0
+        ld h, a                 ; HL -> qs_lo[x + y]
+        ld e, (hl)
+        inc h
+        inc h                   ; -> qs_hi[x + y]
+        ld d, (hl)
+        ld a, b
+        sub c
+        jr nc, mq_p1
+        neg
+mq_p1:
+        ld l, a
+        ld h, qs_lo >> 8        ; -> qs_lo[|x - y|]
+        ld a, e
+        sub (hl)
+        ld e, a
+        inc h
+        inc h
+        ld a, d
+        sbc a, (hl)
+        ld d, a                 ; DE = qs[x + y] - qs[|x - y|]
+        ld a, (m_t)
+        ld l, a
+        ld h, 0
+        add hl, de              ; ah*bl + carry-in (never overflows 16 bits)
+        ld (m_m), hl
+        ld a, (m_b+1)
+        ld c, a
+        ld a, (m_a)
+        ld b, a                 ; ---- quarter-square 8 x 8: A = x, C = y -> DE = x*y
+        add a, c
+        ld l, a
+        ld a, qs_lo >> 8
+        adc a, 0
+        ld h, a                 ; HL -> qs_lo[x + y]
+        ld e, (hl)
+        inc h
+        inc h                   ; -> qs_hi[x + y]
+        ld d, (hl)
+        ld a, b
+        sub c
+        jr nc, mq_p2
+        neg
+mq_p2:
+        ld l, a
+        ld h, qs_lo >> 8        ; -> qs_lo[|x - y|]
+        ld a, e
+        sub (hl)
+        ld e, a
+        inc h
+        inc h
+        ld a, d
+        sbc a, (hl)
+        ld d, a                 ; DE = qs[x + y] - qs[|x - y|]
+        ld hl, (m_m)
+        add hl, de              ; + al*bh
+        ld a, l
+        ld (m_r+1), a           ; byte 1
+        ld l, h
+        ld a, 0
+        adc a, a
+        ld h, a
+        ld (m_m), hl            ; carry into bytes 2..3
+        ld a, (m_b+1)
+        ld c, a
+        ld a, (m_a+1)
+        ld b, a                 ; ---- quarter-square 8 x 8: A = x, C = y -> DE = x*y
+        add a, c
+        ld l, a
+        ld a, qs_lo >> 8
+        adc a, 0
+        ld h, a                 ; HL -> qs_lo[x + y]
+        ld e, (hl)
+        inc h
+        inc h                   ; -> qs_hi[x + y]
+        ld d, (hl)
+        ld a, b
+        sub c
+        jr nc, mq_p3
+        neg
+mq_p3:
+        ld l, a
+        ld h, qs_lo >> 8        ; -> qs_lo[|x - y|]
+        ld a, e
+        sub (hl)
+        ld e, a
+        inc h
+        inc h
+        ld a, d
+        sbc a, (hl)
+        ld d, a                 ; DE = qs[x + y] - qs[|x - y|]
+        ld hl, (m_m)
+        add hl, de              ; bytes 2..3 of the unsigned product
+        ld a, (m_a+1)
+        bit 7, a
+        jr z, mq_bpos
+        ld de, (m_b)
+        or a
+        sbc hl, de
+mq_bpos:
+        ld a, (m_b+1)
+        bit 7, a
+        jr z, mq_done
+        ld de, (m_a)
+        or a
+        sbc hl, de
+mq_done:
+        ex de, hl
+        ld hl, (m_r)
+        ret
+
+; ---------------------------------------------------------------------------------------------
+; mul16s_shift -- the same product by sign-magnitude shift-and-add (kept for comparison).
 ;   in:       HL = a, DE = b (two's complement)
 ;   out:      DE:HL = a * b (exact)
 ;   clobbers: AF, BC
 ;   T-states: about 760 to 1050, depending on the bits of |b| (see `impctl cycles`)
 ; ---------------------------------------------------------------------------------------------
-mul16s:
+mul16s_shift:
         ld a, h
         xor d
         ld (mul_sign), a        ; bit 7: sign of the product
@@ -68,13 +230,15 @@ neg32:                          ; DE:HL = -DE:HL (two's complement; -2^31 stays 
         ret
 
 ; ---------------------------------------------------------------------------------------------
-; rnd11 .. rnd16 -- round DE:HL right by n bits and saturate to s16.
+; rnd10 .. rnd16 -- round DE:HL right by n bits and saturate to s16.
 ;   in:       DE:HL (s32)
 ;   out:      HL = sat16((DE:HL + 2^(n-1)) >> n)
 ;   clobbers: AF, BC, DE
 ;   T-states: 80 + 52 per bit of (16 - n), roughly
 ; ---------------------------------------------------------------------------------------------
-rnd11:  ld bc, 0504h            ; B = 16 - n shifts left, C = high byte of 2^(n-1)
+rnd10:  ld bc, 0602h            ; B = 16 - n shifts left, C = high byte of 2^(n-1)
+        jr rnd_k
+rnd11:  ld bc, 0504h
         jr rnd_k
 rnd12:  ld bc, 0408h
         jr rnd_k

@@ -112,6 +112,39 @@ def cmd_board(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress(label: str):
+    """A one-line progress bar on stderr for long reports (silent when not a terminal)."""
+    if not sys.stderr.isatty():
+        return None
+
+    def show(done: int, total: int) -> None:
+        if done == total or done % max(1, total // 100) == 0:
+            bar = "#" * (30 * done // total)
+            print(f"\r{label} [{bar:<30}] {done}/{total}", end="", file=sys.stderr,
+                  flush=True)
+            if done == total:
+                print(file=sys.stderr)
+
+    return show
+
+
+def cmd_accuracy(args: argparse.Namespace) -> int:
+    from impctl.host import fixedpoint
+
+    r = fixedpoint.accuracy(args.samples, args.seed, rate_hz=args.rate, core=args.core,
+                            progress=_progress("accuracy"))
+    print(json.dumps(r, indent=2) if args.json else fixedpoint.format_accuracy(r))
+    return 0 if r["mismatches_vs_golden"] == 0 else 1
+
+
+def cmd_cycles(args: argparse.Namespace) -> int:
+    from impctl.host import fixedpoint
+
+    r = fixedpoint.cycles(args.rate, args.ticks, core=args.core)
+    print(json.dumps(r, indent=2) if args.json else fixedpoint.format_cycles(r))
+    return 0
+
+
 def positive(kind: type, name: str, lo: float = 0.0, hi: float = float("inf")):
     """An argparse type that checks lo < value ≤ hi and names the flag in its error."""
 
@@ -164,6 +197,23 @@ def build_parser() -> argparse.ArgumentParser:
                     help="node-ID jumper setting (1..3)")
     bd.add_argument("--json", action="store_true")
     bd.set_defaults(func=cmd_board)
+
+    a = sub.add_parser("accuracy", help="firmware vs golden model vs float law, whole ticks")
+    a.add_argument("--samples", type=positive(int, "--samples", 0, 10_000_000), default=2000)
+    a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--rate", type=positive(int, "--rate", 0, 300), default=25,
+                   help="control rate the ROM is built for, Hz")
+    a.add_argument("--core", choices=["z80", "z80-python"], default="z80")
+    a.add_argument("--json", action="store_true")
+    a.set_defaults(func=cmd_accuracy)
+
+    cy = sub.add_parser("cycles", help="busy T-states per tick of the three axis boards")
+    cy.add_argument("--rate", type=positive(int, "--rate", 0, 300), default=25,
+                    help="control rate, Hz")
+    cy.add_argument("--ticks", type=positive(int, "--ticks", 1, 100_000), default=50)
+    cy.add_argument("--core", choices=["z80", "z80-python"], default="z80")
+    cy.add_argument("--json", action="store_true")
+    cy.set_defaults(func=cmd_cycles)
 
     r = sub.add_parser("run", help="run one of the paper's experiments closed-loop")
     r.add_argument("scenario", choices=["figure3", "contact", "free"])

@@ -1,0 +1,98 @@
+"""The operating domain of the fixed-point law: the limits commands are held to, and a
+sampler of whole-tick inputs over it (edges included) for the accuracy report and tests."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from impctl.reference import spherical
+
+from . import golden
+
+K_MAX = 1000.0
+"""N/m: the stiffest allowed K, as a bound on each row's sum of |k_ij|."""
+B_MAX = 100.0  # N·s/m
+F_MAX = 40.0  # N per component of the commanded force
+ELIM_MAX = 0.12  # m
+HILL_PEAK_MAX = 45.0  # N per hill
+HILL_R = (0.06, 0.5)  # m
+PEAK_RATIO = 6.0 * 16.0 / (25.0 * math.sqrt(5.0))  # peak force of a hill = ratio · A / R
+
+
+@dataclass
+class Sample:
+    inp: golden.TickInputs
+    params: golden.ParamSet
+
+    @property
+    def q(self) -> np.ndarray:
+        return np.array([
+            self.inp.th * 2 * math.pi / 65536,
+            golden.s16(self.inp.ph) * 2 * math.pi / 65536,
+            self.inp.rho * 2.0**-14,
+        ])
+
+
+def _q14(v: float) -> int:
+    """metres → Q2.14 counts, saturated like the codec does."""
+    return max(-32768, min(32767, int(round(v * 2**14))))
+
+
+def hill_counts(radius: float, peak: float) -> tuple[int, int]:
+    """(ι, gain) counts for a hill of radius R (m) and peak force (N): gain = 6A/R²."""
+    iota = int(round(64.0 / radius**2))
+    r_eff = 1.0 / math.sqrt(iota / 64.0)
+    height = peak * r_eff / PEAK_RATIO
+    return iota, int(round(6.0 * height / r_eff**2 * 4))
+
+
+def draw(rng: np.random.Generator, edge: bool = False) -> Sample:
+    """One whole-tick input over the domain; ``edge`` picks boundary values more often."""
+    ph_lo, ph_hi = int(-60 / 360 * 65536), int(75 / 360 * 65536)
+    th = int(rng.integers(0, 65536))
+    ph = int(rng.integers(ph_lo, ph_hi + 1))
+    rho = int(rng.integers(_q14(0.35), _q14(1.10) + 1))
+    if edge:
+        th = int(rng.choice([0, 0x3FFF, 0x4000, 0x8000, 0xC000, 0xFFFF, th]))
+        ph = int(rng.choice([ph_lo, 0, 0x4000 - 1, ph_hi, ph]))
+        rho = int(rng.choice([0, 1, rho, _q14(1.1)]))
+    dq = int(rng.integers(-300, 301))
+    q = np.array([th * 2 * math.pi / 65536, ph * 2 * math.pi / 65536, rho * 2.0**-14])
+    x = spherical.forward(q)
+    p = golden.ParamSet()
+    p.x0 = tuple(_q14(v) for v in x + rng.uniform(-0.2, 0.2, 3))
+    row = rng.uniform(0.0, 1.0, (3, 3))
+    row = (row + row.T) / 2
+    sign = rng.choice([-1.0, 1.0], (3, 3))
+    sign = np.triu(sign) + np.triu(sign, 1).T
+    kmat = row * sign
+    kmat[np.diag_indices(3)] = np.abs(kmat[np.diag_indices(3)])
+    kmat *= K_MAX / np.max(np.sum(np.abs(kmat), axis=1)) * (1.0 if edge else rng.uniform(0, 1))
+    kc = np.floor(np.abs(kmat) * 16) * np.sign(kmat)  # round toward zero: row sums stay ≤ K_MAX
+    p.k_diag = tuple(int(kc[i, i]) for i in range(3))
+    p.k_off = (int(kc[0, 1]), int(kc[0, 2]), int(kc[1, 2]))
+    p.b = int(rng.uniform(0, B_MAX) * 128)
+    p.elim = int(rng.uniform(0.005, ELIM_MAX) * 2**14)
+    p.force = tuple(int(v) for v in rng.integers(-int(F_MAX * 128), int(F_MAX * 128) + 1, 3))
+    cs, iotas, gains = [], [], []
+    for _ in range(2):
+        radius = rng.uniform(*HILL_R)
+        near = rng.uniform(0, 1) < 0.7
+        off = rng.normal(size=3)
+        scale = rng.uniform(0, 1.0) if near else rng.uniform(1.0, 1.5)
+        if edge and rng.uniform() < 0.3:
+            scale = 1.0  # the end point on the hill's rim
+        off *= scale * radius / np.linalg.norm(off)
+        cs.append(tuple(_q14(v) for v in x - off))
+        iota, gain = hill_counts(radius, rng.uniform(0, HILL_PEAK_MAX))
+        iotas.append(iota)
+        gains.append(gain)
+    p.obs_c = (cs[0], cs[1])
+    p.obs_iota = (iotas[0], iotas[1])
+    p.obs_gain = (gains[0], gains[1])
+    p.flags = int(rng.integers(0, 8)) if edge else golden.FLAG_GRAVITY | 6
+    p.rate_limit = 4095
+    p.torque_limit = 2047
+    return Sample(golden.TickInputs(th, ph & 0xFFFF, rho, dq, 0), p)

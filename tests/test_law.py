@@ -1,0 +1,161 @@
+"""The axis firmware's law: Z-80 ≡ golden model, routine by routine and whole tick; golden vs
+float within the derived bound; atomic parameter updates."""
+
+import math
+
+import can
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from impctl.emulator.board import Board, BoardConfig
+from impctl.emulator.harness import AxisHarness
+from impctl.firmware import domain, golden
+from impctl.firmware.build import cached
+from impctl.firmware.error_bound import bound_lsb
+from impctl.host.fixedpoint import float_counts
+from impctl.protocol import dbc
+
+FW = cached("axis", 25)
+C = golden.AxisConstants(rate_hz=25)
+s16 = st.integers(-32768, 32767)
+s32 = st.integers(-(2**31), 2**31 - 1)
+
+
+@pytest.fixture(scope="module")
+def h():
+    return {n: AxisHarness(FW, n) for n in (1, 2, 3)}
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.one_of(s16, st.sampled_from([-32768, -1, 0, 1, 255, 256, 32767])),
+       st.one_of(s16, st.sampled_from([-32768, -1, 0, 1, 255, 256, 32767])))
+def test_mul16s_and_shift_variant_are_exact(h, a, b):
+    for routine in ("mul16s", "mul16s_shift"):
+        assert h[1].call(routine, a, b).dehl == a * b
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.one_of(s32, st.sampled_from([2**31 - 1, -(2**31), 0x7FFF8000, -0x8000, 0x3FFFC000])))
+def test_rounding_shifts(h, x):
+    u = x & 0xFFFFFFFF
+    for name, n in (("rnd8", 8), ("rnd10", 10), ("rnd11", 11), ("rnd12", 12), ("rnd13", 13), ("rnd14", 14),
+                    ("rnd15", 15), ("rnd16", 16)):
+        got = golden.s16(h[1].call(name, u & 0xFFFF, u >> 16).hl)
+        assert got == golden.rnd16s(x, n), name
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.one_of(st.integers(0, 65535),
+                 st.sampled_from([0, 1, 0x3FFF, 0x4000, 0x4001, 0x7FFF, 0x8000, 0xC000, 0xFFFF])))
+def test_sin_cos(h, a):
+    assert golden.s16(h[1].call("sin16", a).hl) == golden.sin16(a)
+    assert golden.s16(h[1].call("cos16", a).hl) == golden.cos16(a)
+    assert abs(golden.sin16(a) / 32768 - math.sin(a * 2 * math.pi / 65536)) < 4e-5
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.booleans())
+def test_whole_tick_equals_golden(h, seed, edge):
+    s = domain.draw(np.random.default_rng(seed), edge=edge)
+    counts = (s.inp.th, s.inp.ph, s.inp.rho)
+    for n in (1, 2, 3):
+        dac = h[n].tick(s.inp, s.params, {k: counts[k - 1] for k in (1, 2, 3) if k != n})
+        g = golden.tick(n, s.inp, s.params, C)
+        tr = h[n].trace()
+        assert (tr.x, tr.e, tr.f32, tr.f, tr.tau32, tr.counts) == (g.x, g.e, g.f32, g.f,
+                                                                   g.tau32, g.counts)
+        assert dac == g.dac
+
+
+def test_edges_zero_extension_wrap_and_rim(h):
+    rng = np.random.default_rng(7)
+    s = domain.draw(rng, edge=True)
+    for th, ph, rho in ((0xFFFF, 0, 0), (0, 0x4000, 1), (0x8000, 0xC000, 32767),
+                        (0x4000, 0x3FFF, 18022)):
+        s.inp = golden.TickInputs(th, ph, rho, -300, 0)
+        # a hill whose rim passes exactly through the end point
+        x = np.array(golden.tick(3, s.inp, s.params, C).x) * 2.0**-29
+        iota, gain = domain.hill_counts(0.25, 40.0)
+        r_eff = 1 / math.sqrt(iota / 64)
+        s.params.obs_c = (tuple(int(round(v * 2**14)) for v in x - [r_eff, 0, 0]),
+                          s.params.obs_c[1])
+        s.params.obs_iota = (iota, s.params.obs_iota[1])
+        s.params.obs_gain = (gain, s.params.obs_gain[1])
+        s.params.flags = 7
+        for n in (1, 2, 3):
+            others = {k: (th, ph, rho)[k - 1] for k in (1, 2, 3) if k != n}
+            assert h[n].tick(s.inp, s.params, others) == golden.tick(n, s.inp, s.params, C).dac
+
+
+def test_saturation_rate_and_torque_limits(h):
+    s = domain.draw(np.random.default_rng(3))
+    s.params.k_diag = (16000, 16000, 16000)
+    s.params.force = (5000, -5000, 5000)
+    for tl, rl, prev in ((2047, 4095, 0), (300, 4095, 0), (2047, 10, 1000), (0, 0, 0),
+                         (-5, -5, -2047)):
+        s.params.torque_limit, s.params.rate_limit = tl, rl
+        s.inp.prev = prev
+        for n in (1, 2, 3):
+            counts = (s.inp.th, s.inp.ph, s.inp.rho)
+            dac = h[n].tick(s.inp, s.params, {k: counts[k - 1] for k in (1, 2, 3) if k != n})
+            g = golden.tick(n, s.inp, s.params, C)
+            assert dac == g.dac
+            assert abs(g.counts) <= max(0, tl)
+            if abs(prev) <= max(0, tl):
+                assert abs(g.counts - prev) <= max(0, rl)
+
+
+def test_golden_vs_float_within_the_derived_bound():
+    rng = np.random.default_rng(11)
+    worst = {1: 0.0, 2: 0.0, 3: 0.0}
+    for i in range(2000):
+        s = domain.draw(rng, edge=(i % 5 == 0))
+        for n in (1, 2, 3):
+            err = abs(golden.tick(n, s.inp, s.params, C).counts - float_counts(n, s, C))
+            worst[n] = max(worst[n], err)
+    for n in (1, 2, 3):
+        assert worst[n] <= bound_lsb(n)
+        assert worst[n] <= 2.0  # the project's target at the stiffest allowed K
+
+
+def test_parameter_updates_are_atomic_whatever_the_frame_timing():
+    """Two complete parameter sets A and B alternate; their records arrive at random times
+    within ticks (mid-law included) and are committed at random times. Every tick's output
+    must be that of A or of B, never of a mixture."""
+    fw = FW
+    board = Board(fw.rom, BoardConfig(node_id=1, rate_hz=25))
+    rng = np.random.default_rng(5)
+    sa = domain.draw(rng)
+    sa.inp.dq = 0  # the encoder stands still: every tick sees the same inputs
+    sb = domain.draw(rng)
+    sb.inp = sa.inp
+    sets = {"A": sa.params, "B": sb.params}
+    expect = {k: golden.tick(1, sa.inp, p, C).counts for k, p in sets.items()}
+    assert expect["A"] != expect["B"]
+    sym = fw.image.symbols
+    base = dbc.message("CMD_X0").frame_id
+    commit = dbc.message("COMMIT").frame_id
+    board.run_until(1000)
+    budget = board.config.budget_t
+    for node, cnt in ((2, sa.inp.ph), (3, sa.inp.rho)):
+        board.core.write_block(sym["rx_pos"] + 2 * (node - 1), cnt.to_bytes(2, "little"))
+    board.encoder = sa.inp.th
+    seen = []
+    for k in range(40):
+        name = "AB"[k % 2]
+        t0 = board.t
+        for i, rec in enumerate(sets[name].records()):
+            data = b"".join((v & 0xFFFF).to_bytes(2, "little") for v in rec) + b"\0\0"
+            at = t0 + int(rng.integers(0, budget))
+            board.deliver(can.Message(arbitration_id=base + i, data=data, is_extended_id=False),
+                          at_t=at)
+        board.deliver(can.Message(arbitration_id=commit, data=bytes(8), is_extended_id=False),
+                      at_t=t0 + budget + int(rng.integers(0, budget)))
+        for node, cnt in ((2, sa.inp.ph), (3, sa.inp.rho)):
+            board.core.write_block(sym["rx_pos"] + 2 * (node - 1), cnt.to_bytes(2, "little"))
+        board.run_until(t0 + 2 * budget)
+        seen.append(golden.s16(int.from_bytes(board.read_ram(sym["v_counts"], 2), "little")))
+    # the very first ticks ran on the boot set (all zero: counts 0)
+    assert set(seen) <= {expect["A"], expect["B"], 0}
+    assert {expect["A"], expect["B"]} <= set(seen)

@@ -313,7 +313,7 @@ rx_next:
         ld (hl), a
         jr rx_pop
 rx_not_state:
-        ld de, (ID_JOINT_STATE_BASE + 1) - ID_CMD_BASE
+        ld de, ID_JOINT_STATE_BASE + 1 - ID_CMD_BASE
         add hl, de                      ; HL = id - ID_CMD_BASE
         ld a, h
         or a

@@ -180,7 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("build", help="assemble a firmware: .bin, .hex, .lst, .sym, .sym.json")
     b.add_argument("--out", default="build", help="output folder")
-    b.add_argument("--firmware", default="bringup", choices=["bringup"])
+    b.add_argument("--firmware", default="bringup", choices=["bringup", "axis"])
     b.add_argument("--source", default=None,
                    help="assemble this .asm file instead (impctl.inc is generated beside it)")
     b.add_argument("--json", action="store_true")

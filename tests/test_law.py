@@ -39,8 +39,8 @@ def test_mul16s_and_shift_variant_are_exact(h, a, b):
 @given(st.one_of(s32, st.sampled_from([2**31 - 1, -(2**31), 0x7FFF8000, -0x8000, 0x3FFFC000])))
 def test_rounding_shifts(h, x):
     u = x & 0xFFFFFFFF
-    for name, n in (("rnd8", 8), ("rnd10", 10), ("rnd11", 11), ("rnd12", 12), ("rnd13", 13), ("rnd14", 14),
-                    ("rnd15", 15), ("rnd16", 16)):
+    for n in (8, 10, 11, 12, 13, 14, 15, 16):
+        name = f"rnd{n}"
         got = golden.s16(h[1].call(name, u & 0xFFFF, u >> 16).hl)
         assert got == golden.rnd16s(x, n), name
 
@@ -159,3 +159,13 @@ def test_parameter_updates_are_atomic_whatever_the_frame_timing():
     # the very first ticks ran on the boot set (all zero: counts 0)
     assert set(seen) <= {expect["A"], expect["B"], 0}
     assert {expect["A"], expect["B"]} <= set(seen)
+
+
+def test_docs_table_is_rendered_from_the_formats():
+    from pathlib import Path
+
+    from impctl.firmware.formats import table_markdown
+
+    doc = (Path(__file__).parents[1] / "docs" / "fixed-point.md").read_text()
+    inside = doc.split("<!-- formats-table:begin -->\n")[1].split("\n<!-- formats-table:end -->")[0]
+    assert inside == table_markdown()

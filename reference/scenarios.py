@@ -32,8 +32,8 @@ class Scenario:
     duration_s: float
     invader: Invader | None = None
     wall: Wall | None = None
-    obstacle_margin: float = 0.20
-    obstacle_peak_force: float = 60.0
+    obstacle_margin: float = 0.25
+    obstacle_peak_force: float = 45.0
     sense_rate_hz: float = 50.0
     effector_radius: float = 0.02
     moves: tuple[tuple[float, Array], ...] = ()

@@ -1,0 +1,158 @@
+"""Impedance commands on the wire, in physical units at the edge.
+
+An :class:`~impctl.reference.command.ImpedanceCommand` becomes ten CMD_* records and a COMMIT,
+each 8 bytes: three signals (or SEQ) encoded by cantools from the DBC, an E2E alive counter in
+byte 6 and a CRC-8 in byte 7, AUTOSAR E2E profile 1 style (CRC-8-SAE J1850 over the two bytes
+of the data ID = the CAN identifier, then bytes 0–6). Values are checked against the limits the
+firmware is designed for before anything is encoded; a bad value raises :class:`CommandError`
+naming the field.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import can
+import numpy as np
+from crccheck.crc import Crc8SaeJ1850
+from impctl.firmware import domain, golden
+from impctl.reference.command import ImpedanceCommand
+
+from . import dbc
+
+ALIVE_MOD = 15  # profile 1: the counter runs 0..14
+
+
+class CommandError(ValueError):
+    """A command value outside what the axes accept."""
+
+
+class FrameError(ValueError):
+    """A received frame that is malformed or fails its E2E check."""
+
+
+def crc8(can_id: int, payload7: bytes) -> int:
+    return Crc8SaeJ1850.calc(bytes([can_id & 0xFF, can_id >> 8]) + bytes(payload7))
+
+
+def _isotropic(b: np.ndarray) -> float:
+    b = np.asarray(b, float)
+    if b.shape == ():
+        return float(b)
+    if np.any(np.abs(b - np.diag(np.diag(b))) > 1e-12) or np.ptp(np.diag(b)) > 1e-12:
+        raise CommandError("damping: the axes implement isotropic damping b·I only")
+    return float(b[0, 0])
+
+
+def validate(cmd: ImpedanceCommand) -> None:
+    """Raise CommandError for any value the firmware's domain excludes."""
+    k = np.asarray(cmd.k, float)
+    if k.shape != (3, 3) or np.any(np.abs(k - k.T) > 1e-9):
+        raise CommandError("stiffness: K must be a symmetric 3×3 matrix")
+    rows = np.sum(np.abs(k), axis=1)
+    if np.any(rows > domain.K_MAX + 1e-9) or np.any(np.diag(k) < 0):
+        raise CommandError(f"stiffness: each row of |K| must sum to ≤ {domain.K_MAX:g} N/m and "
+                           f"the diagonal be ≥ 0 (row sums {np.round(rows, 1).tolist()})")
+    b = _isotropic(cmd.b)
+    if not 0.0 <= b <= domain.B_MAX:
+        raise CommandError(f"damping: b = {b:g} N·s/m is outside 0..{domain.B_MAX:g}")
+    elim = cmd.error_limit if cmd.error_limit is not None else domain.ELIM_MAX
+    if not 0.0 < elim <= domain.ELIM_MAX:
+        raise CommandError(f"error limit: {elim:g} m is outside (0, {domain.ELIM_MAX:g}]")
+    f = np.asarray(cmd.force, float) + b * np.asarray(cmd.v0, float)
+    if np.any(np.abs(f) > domain.F_MAX):
+        raise CommandError(f"force: |F + b·V0| = {np.round(f, 2).tolist()} N exceeds "
+                           f"{domain.F_MAX:g} N on a component")
+    if np.any(np.abs(np.asarray(cmd.x0, float)) >= 2.0):
+        raise CommandError("equilibrium: X0 must lie within ±2 m")
+    if len(cmd.obstacles) > 2:
+        raise CommandError(f"obstacles: at most 2, got {len(cmd.obstacles)}")
+    for i, ob in enumerate(cmd.obstacles):
+        if not domain.HILL_R[0] <= ob.radius <= domain.HILL_R[1]:
+            raise CommandError(f"obstacle {i}: radius {ob.radius:g} m is outside "
+                               f"{domain.HILL_R[0]:g}..{domain.HILL_R[1]:g}")
+        if not 0.0 <= ob.peak_force <= domain.HILL_PEAK_MAX:
+            raise CommandError(f"obstacle {i}: strength {ob.peak_force:g} N is outside "
+                               f"0..{domain.HILL_PEAK_MAX:g}")
+        if np.any(np.abs(np.asarray(ob.centre, float)) >= 2.0):
+            raise CommandError(f"obstacle {i}: centre must lie within ±2 m")
+    if not all(math.isfinite(v) for v in np.concatenate([k.ravel(), f, cmd.x0])):
+        raise CommandError("command values must be finite")
+
+
+def params_from_command(cmd: ImpedanceCommand, rate_limit: int = 4095,
+                        torque_limit: int = 2047) -> golden.ParamSet:
+    """The parameter set (counts) the axes will hold for this command."""
+    validate(cmd)
+    q14 = [max(-32768, min(32767, round(v * 2**14))) for v in cmd.x0]
+    k = np.asarray(cmd.k, float)
+    kq = [int(math.floor(abs(v) * 16) * math.copysign(1, v)) for v in
+          (k[0, 0], k[1, 1], k[2, 2], k[0, 1], k[0, 2], k[1, 2])]
+    b = _isotropic(cmd.b)
+    f = np.asarray(cmd.force, float) + b * np.asarray(cmd.v0, float)
+    p = golden.ParamSet(
+        x0=tuple(q14), k_diag=tuple(kq[:3]), k_off=tuple(kq[3:]), b=round(b * 128),
+        elim=min(2047, round((cmd.error_limit or domain.ELIM_MAX) * 2**14)),
+        force=tuple(round(v * 128) for v in f), rate_limit=rate_limit,
+        torque_limit=torque_limit,
+    )
+    flags = golden.FLAG_GRAVITY if cmd.gravity_compensation else 0
+    cs, iotas, gains = [(0, 0, 0), (0, 0, 0)], [64, 64], [0, 0]
+    for i, ob in enumerate(cmd.obstacles):
+        cs[i] = tuple(max(-32768, min(32767, round(v * 2**14))) for v in ob.centre)
+        iotas[i], gains[i] = domain.hill_counts(ob.radius, ob.peak_force)
+        flags |= golden.FLAG_OBS0 << i
+    p.obs_c, p.obs_iota, p.obs_gain, p.flags = (cs[0], cs[1]), tuple(iotas), tuple(gains), flags
+    return p
+
+
+@dataclass
+class Encoder:
+    """Keeps the E2E alive counter of every command identifier and the commit sequence."""
+
+    counters: dict[int, int] | None = None
+    seq: int = 0
+
+    def __post_init__(self) -> None:
+        self.counters = {} if self.counters is None else self.counters
+
+    def _seal(self, can_id: int, payload6: bytes) -> can.Message:
+        alive = self.counters.get(can_id, 0)
+        self.counters[can_id] = (alive + 1) % ALIVE_MOD
+        body = payload6 + bytes([alive])
+        return can.Message(arbitration_id=can_id, is_extended_id=False,
+                           data=body + bytes([crc8(can_id, body)]))
+
+    def frames(self, params: golden.ParamSet) -> list[can.Message]:
+        """Ten records and a COMMIT carrying ``params``, sealed."""
+        out = []
+        for name, rec in zip(golden.PARAM_RECORDS, params.records(), strict=True):
+            msg = dbc.message(f"CMD_{name}")
+            payload = b"".join((v & 0xFFFF).to_bytes(2, "little") for v in rec)
+            out.append(self._seal(msg.frame_id, payload))
+        self.seq = (self.seq + 1) & 0xFFFF
+        commit = dbc.message("COMMIT")
+        out.append(self._seal(commit.frame_id, self.seq.to_bytes(2, "little") + bytes(4)))
+        return out
+
+    def command(self, cmd: ImpedanceCommand, **limits: int) -> list[can.Message]:
+        return self.frames(params_from_command(cmd, **limits))
+
+
+def check(msg: can.Message) -> dict[str, float]:
+    """Decode a command frame to physical values after its E2E check; FrameError if bad."""
+    try:
+        m = dbc.database().get_message_by_frame_id(msg.arbitration_id)
+    except KeyError:
+        raise FrameError(f"identifier {msg.arbitration_id:#05x} is not in the DBC") from None
+    if not m.name.startswith(("CMD_", "COMMIT")):
+        raise FrameError(f"{m.name} is not a command frame")
+    if msg.is_remote_frame or len(msg.data) != 8:
+        raise FrameError(f"{m.name}: expected 8 data bytes, got DLC {msg.dlc}")
+    data = bytes(msg.data)
+    if data[7] != crc8(msg.arbitration_id, data[:7]):
+        raise FrameError(f"{m.name}: CRC mismatch")
+    if data[6] >= ALIVE_MOD:
+        raise FrameError(f"{m.name}: alive counter {data[6]} out of range")
+    return m.decode(data)

@@ -1,0 +1,104 @@
+"""The command codec: physical units to DBC records, E2E counter and CRC, validation."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from impctl.firmware import golden
+from impctl.protocol import dbc
+from impctl.protocol.codec import (
+    CommandError,
+    Encoder,
+    FrameError,
+    check,
+    crc8,
+    params_from_command,
+)
+from impctl.reference.command import ImpedanceCommand, isotropic
+from impctl.reference.impedance import Obstacle
+from impctl.reference.scenarios import figure3
+
+
+def test_crc8_is_sae_j1850():
+    # The AUTOSAR CRC-8 (SAE J1850) check value of "123456789" is 0x4B.
+    from crccheck.crc import Crc8SaeJ1850
+
+    assert Crc8SaeJ1850.calc(b"123456789") == 0x4B
+    assert crc8(0x200, bytes(7)) == Crc8SaeJ1850.calc(b"\x00\x02" + bytes(7))
+
+
+def test_frames_decode_with_the_dbc_to_the_physical_command():
+    cmd = figure3().command_for(0.0, np.array([0.7, 0.0, 0.7]))
+    frames = Encoder().command(cmd)
+    assert len(frames) == 11
+    x0 = check(frames[0])
+    assert x0["X"] == pytest.approx(cmd.x0[0], abs=2**-14)
+    assert x0["Z"] == pytest.approx(cmd.x0[2], abs=2**-14)
+    kd = check(frames[1])
+    assert kd["K11"] == pytest.approx(400.0, abs=1 / 16)
+    damp = check(frames[3])
+    assert damp["B"] == pytest.approx(45.0, abs=1 / 128)
+    obs = check(frames[5])
+    assert obs["X"] == pytest.approx(0.7, abs=2**-14)
+    assert check(frames[10])["SEQ"] == 1
+    # Names agree with the DBC, counters advance per identifier.
+    assert [dbc.database().get_message_by_frame_id(f.arbitration_id).name
+            for f in frames][-1] == "COMMIT"
+    again = Encoder()
+    a, b = again.command(cmd), again.command(cmd)
+    assert a[0].data[6] == 0 and b[0].data[6] == 1
+
+
+def test_params_round_trip_through_the_frames():
+    cmd = ImpedanceCommand(x0=np.array([0.5, -0.2, 1.0]), k=np.diag([400.0, 300.0, 200.0]),
+                           b=isotropic(30.0), obstacles=(Obstacle(np.array([0.6, 0, 0.8]), 0.2,
+                                                                  30.0),))
+    p = params_from_command(cmd)
+    frames = Encoder().frames(p)
+    raw = b"".join(bytes(f.data[:6]) for f in frames[:10])
+    assert golden.ParamSet.from_bytes(raw) == p
+    assert p.flags == golden.FLAG_GRAVITY | golden.FLAG_OBS0
+
+
+@settings(max_examples=200)
+@given(st.integers(0, 10), st.integers(0, 7), st.integers(0, 255))
+def test_any_single_bit_flip_is_detected(frame_no, byte, bit):
+    frames = Encoder().command(figure3().command)
+    f = frames[frame_no]
+    data = bytearray(f.data)
+    data[byte % 8] ^= 1 << (bit % 8)
+    f.data = data
+    with pytest.raises(FrameError):
+        check(f)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"k": np.diag([2000.0, 1.0, 1.0])}, "stiffness"),
+        ({"k": np.array([[1.0, 2, 0], [0, 1, 0], [0, 0, 1]])}, "symmetric"),
+        ({"b": np.diag([1.0, 2.0, 3.0])}, "isotropic"),
+        ({"b": isotropic(500.0)}, "damping"),
+        ({"error_limit": 0.5}, "error limit"),
+        ({"force": np.array([0.0, 0.0, 90.0])}, "force"),
+        ({"x0": np.array([3.0, 0.0, 0.0])}, "equilibrium"),
+        ({"obstacles": (Obstacle(np.zeros(3), 0.01, 10.0),)}, "radius"),
+        ({"obstacles": (Obstacle(np.zeros(3), 0.2, 100.0),)}, "strength"),
+    ],
+)
+def test_out_of_range_commands_name_the_field(change, message):
+    from dataclasses import replace
+
+    with pytest.raises(CommandError, match=message):
+        Encoder().command(replace(figure3().command, **change))
+
+
+def test_malformed_frames_are_refused():
+    import can
+
+    with pytest.raises(FrameError, match="not in the DBC"):
+        check(can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False))
+    with pytest.raises(FrameError, match="DLC"):
+        check(can.Message(arbitration_id=0x200, data=bytes(3), is_extended_id=False))
+    with pytest.raises(FrameError, match="not a command"):
+        check(can.Message(arbitration_id=0x7E0, data=bytes(1), is_extended_id=False))

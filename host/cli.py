@@ -217,11 +217,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run one of the paper's experiments closed-loop")
     r.add_argument("scenario", choices=["figure3", "contact", "free"])
-    r.add_argument("--rate", type=positive(float, "--rate", 0, 2000), default=200.0,
-                   help="control rate, Hz")
+    r.add_argument("--rate", type=positive(int, "--rate", 0, 300), default=25,
+                   help="control rate, Hz (the firmware's default: the highest its worst "
+                        "case fits at 2 MHz)")
     r.add_argument("--duration", type=positive(float, "--duration", 0, 600), default=None,
                    help="simulated seconds (default: the scenario's)")
     r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--engine", choices=["float", "rig"], default="float",
+                   help="float twin, or the rig: three emulated Z-80 axis boards on CAN")
     r.add_argument("--out", default=None, help="folder for trajectory and plots")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_run)

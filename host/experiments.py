@@ -11,13 +11,35 @@ from impctl.reference import closedloop, scenarios
 
 
 def run(args: argparse.Namespace) -> dict:
-    """Run ``args.scenario`` with the float law on the float plant and summarise it."""
+    """Run ``args.scenario`` on the float twin, or on the rig (three emulated axis boards, the
+    CAN bus and the plant), and summarise it."""
     sc = scenarios.SCENARIOS[args.scenario](seed=args.seed)
-    traj = closedloop.run_float(sc, rate_hz=args.rate, duration_s=args.duration)
+    extra: dict = {}
+    if args.engine == "rig":
+        from impctl.host.supervisor import run_rig
+
+        r = run_rig(sc, rate_hz=int(args.rate), duration_s=args.duration)
+        traj = r.traj
+        twin = closedloop.run_float(sc, rate_hz=args.rate, duration_s=args.duration)
+        dev = np.linalg.norm(np.array(traj.x) - np.array(twin.x), axis=1)
+        boards = r.rig.boards.values()
+        extra = {
+            "max_deviation_from_float_m": float(dev.max()),
+            "bus_load": r.rig.bus.busy_t / r.rig.t,
+            "frames": len(r.rig.bus.frames),
+            "overruns": sum(b.overruns for b in boards),
+            "rx_lost": sum(b.can.lost for b in boards),
+            "busy_t_max": max(t.busy_t or 0 for b in boards for t in b.ticks),
+            "budget_t": r.rig.budget_t,
+        }
+        if args.out:
+            r.rig.write_log(Path(args.out) / "bus.log")
+    else:
+        traj = closedloop.run_float(sc, rate_hz=args.rate, duration_s=args.duration)
     s = closedloop.summarize(sc, traj)
     report = {
         "scenario": sc.name,
-        "engine": "float",
+        "engine": args.engine,
         "rate_hz": args.rate,
         "duration_s": len(traj.t) / args.rate,
         "seed": args.seed,
@@ -32,6 +54,7 @@ def run(args: argparse.Namespace) -> dict:
             expected_force_n=s.expected_force_n,
             force_error=s.force_error,
         )
+    report.update(extra)
     if args.out:
         write_trajectory(Path(args.out) / "trajectory.csv", traj)
     return report
@@ -58,6 +81,11 @@ def format_report(r: dict) -> str:
         lines.append(f"  collisions         {r['collisions']:9d} ticks")
     if r.get("time_to_target_s") is not None:
         lines.append(f"  time to target     {r['time_to_target_s']:9.3f} s (within 5 mm)")
+    if "bus_load" in r:
+        lines.append(f"  vs float twin      {r['max_deviation_from_float_m'] * 1000:9.1f} mm max")
+        lines.append(f"  bus load           {r['bus_load'] * 100:9.2f} % ({r['frames']} frames)")
+        lines.append(f"  worst busy tick    {r['busy_t_max']:9d} T of {r['budget_t']}, "
+                     f"{r['overruns']} overruns, {r['rx_lost']} frames lost")
     if "contact_force_n" in r:
         lines.append(f"  contact force      {r['contact_force_n']:9.3f} N")
         lines.append(f"  K·penetration      {r['expected_force_n']:9.3f} N")

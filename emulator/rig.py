@@ -1,0 +1,141 @@
+"""The rig: three axis boards, the plant and the supervisor on one CAN bus, in lockstep.
+
+Time is the boards' T-state clock. The bus is modelled at its bitrate: a frame occupies it for
+its exact stuffed length, waits while the bus is busy, and reaches every other node when its
+transmission ends. Boards advance in slices of ``slice_t`` T-states, so a frame is delivered at
+most one slice late. Each control period the plant integrates with the torques the DACs hold;
+the encoders are sampled from the plant. Every frame goes to a candump-format log through
+python-can's writer, and optionally onto a python-can bus for monitors.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import can
+import numpy as np
+from impctl.firmware.build import cached
+from impctl.protocol.bustiming import frame_bits
+from impctl.reference.params import DEFAULT_ARM, ArmParams
+from impctl.reference.plant import Plant
+
+from .board import Board, BoardConfig
+
+SUPERVISOR = 0
+
+
+@dataclass
+class BusModel:
+    """Frame timing on a shared CAN bus; delivery to every node but the sender."""
+
+    clock_hz: int
+    bitrate: int = 1_000_000
+    nodes: dict[int, Board] = field(default_factory=dict)
+    free_at: int = 0
+    busy_t: int = 0
+    frames: list[tuple[int, int, can.Message]] = field(default_factory=list)
+    """(end of transmission in T-states, sender, frame)."""
+    listeners: list[Callable[[can.Message], None]] = field(default_factory=list)
+
+    def submit(self, sender: int, msg: can.Message, t: int) -> int:
+        """Queue ``msg`` at T-state ``t``; return the T-state its transmission ends."""
+        bits = frame_bits(msg.arbitration_id, bytes(msg.data), remote=msg.is_remote_frame,
+                          dlc=msg.dlc)
+        dur = -(-bits * self.clock_hz // self.bitrate)
+        start = max(t, self.free_at)
+        end = start + dur
+        self.free_at = end
+        self.busy_t += dur
+        out = can.Message(arbitration_id=msg.arbitration_id, data=bytes(msg.data),
+                          is_extended_id=False, is_remote_frame=msg.is_remote_frame,
+                          dlc=msg.dlc, timestamp=end / self.clock_hz,
+                          channel=f"node{sender}")
+        self.frames.append((end, sender, out))
+        for node, board in self.nodes.items():
+            if node != sender:
+                board.deliver(out, at_t=end)
+        for listen in self.listeners:
+            listen(out)
+        return end
+
+
+def to_counts(q: np.ndarray) -> tuple[int, int, int]:
+    """Encoder counts of the joint vector: binary angles and 2^-14 m extension."""
+    th = round(q[0] / (2 * math.pi) * 65536) & 0xFFFF
+    ph = round(q[1] / (2 * math.pi) * 65536) & 0xFFFF
+    return th, ph, max(0, min(0xFFFF, round(q[2] * 2**14)))
+
+
+@dataclass
+class Rig:
+    plant: Plant
+    rate_hz: int = 25
+    core: str = "z80"
+    clock_hz: int = 2_000_000
+    bitrate: int = 1_000_000
+    slice_t: int = 1000
+    arm: ArmParams = DEFAULT_ARM
+
+    def __post_init__(self) -> None:
+        fw = cached("axis", self.rate_hz)
+        self.fw = fw
+        self.budget_t = round(self.clock_hz / self.rate_hz)
+        self.bus = BusModel(self.clock_hz, self.bitrate)
+        self.boards = {}
+        for node in (1, 2, 3):
+            b = Board(fw.rom, BoardConfig(node_id=node, clock_hz=self.clock_hz,
+                                          rate_hz=self.rate_hz, core=self.core,
+                                          bitrate=self.bitrate))
+            b.on_transmit = lambda msg, t, n=node: self.bus.submit(n, msg, t)
+            self.boards[node] = b
+        self.bus.nodes = self.boards
+        self._sample_encoders()
+        self.t = 0
+
+    def _sample_encoders(self) -> None:
+        for node, count in zip((1, 2, 3), to_counts(self.plant.q), strict=True):
+            self.boards[node].encoder = count
+
+    def torques(self) -> np.ndarray:
+        lims = np.asarray(self.arm.torque_limits)
+        dac = np.array([self.boards[n].dac for n in (1, 2, 3)], float)
+        return (dac - 2048.0) * lims / 2048.0
+
+    def send(self, frames: list[can.Message]) -> None:
+        """The supervisor transmits now."""
+        for msg in frames:
+            self.bus.submit(SUPERVISOR, msg, self.t)
+
+    def boot(self) -> None:
+        """Let the boards start (the supervisor commands only once they broadcast), with the
+        arm held still: the plant does not advance during boot."""
+        t_end = self.t + self.budget_t
+        for node in (1, 2, 3):
+            self.boards[node].run_until(t_end)
+        self.t = t_end
+
+    def step(self) -> None:
+        """One control period in slices: the boards run (with bus traffic) while the plant
+        integrates with the torques the DACs hold, and the encoders follow the plant."""
+        t_end = self.t + self.budget_t
+        while self.t < t_end:
+            nxt = min(t_end, self.t + self.slice_t)
+            tau = self.torques()
+            for node in (1, 2, 3):
+                self.boards[node].run_until(nxt)
+            self.plant.advance(tau, (nxt - self.t) / self.clock_hz)
+            self._sample_encoders()
+            self.t = nxt
+
+    def write_log(self, path: Path) -> None:
+        """The bus traffic as a candump log (python-can's CanutilsLogWriter)."""
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with can.io.CanutilsLogWriter(str(path), channel="vcan0") as w:
+            for _, _, msg in sorted(self.bus.frames, key=lambda e: (e[0], e[1])):
+                m = can.Message(arbitration_id=msg.arbitration_id, data=msg.data,
+                                is_extended_id=False, timestamp=msg.timestamp,
+                                is_remote_frame=msg.is_remote_frame, dlc=msg.dlc)
+                w.on_message_received(m)

@@ -1,0 +1,54 @@
+"""The lockstep rig: three axis boards, the bus and the plant."""
+
+import numpy as np
+from impctl.host.supervisor import run_rig
+from impctl.reference import scenarios
+
+
+def run(seed=0):
+    return run_rig(scenarios.figure3(seed), duration_s=0.6)
+
+
+def test_rig_is_deterministic_frame_for_frame():
+    a, b = run(), run()
+    fa = [(t, s, m.arbitration_id, bytes(m.data)) for t, s, m in a.rig.bus.frames]
+    fb = [(t, s, m.arbitration_id, bytes(m.data)) for t, s, m in b.rig.bus.frames]
+    assert fa == fb and len(fa) > 50
+    np.testing.assert_array_equal(np.array(a.traj.x), np.array(b.traj.x))
+
+
+def test_rig_boards_commit_commands_and_exchange_states():
+    r = run()
+    for board in r.rig.boards.values():
+        sym = r.rig.fw.image.symbols
+        assert board.read_ram(sym["commits"], 1)[0] >= 1
+        assert board.overruns == 0 and board.can.lost == 0 and board.faults == []
+        ages = board.read_ram(sym["rx_age"], 3)
+        assert max(ages) <= 1  # every axis heard every other axis within a tick
+    # the arm moves under the command (it starts away from the target)
+    x = np.array(r.traj.x)
+    assert np.linalg.norm(x[-1] - x[0]) > 0.01
+
+
+def test_bus_log_is_candump_and_decodes_with_the_dbc(tmp_path):
+    import cantools
+    from impctl.protocol import dbc
+
+    r = run()
+    path = tmp_path / "bus.log"
+    r.rig.write_log(path)
+    lines = path.read_text().splitlines()
+    assert len(lines) == len(r.rig.bus.frames)
+    first = lines[0].split()
+    assert first[0].startswith("(") and first[1] == "vcan0" and "#" in first[2]
+    db = dbc.database()
+    decoded = 0
+    for line in lines:
+        can_id, data = line.split()[2].split("#")
+        try:
+            db.decode_message(int(can_id, 16), bytes.fromhex(data))
+            decoded += 1
+        except KeyError:
+            pass
+    assert decoded == len(lines)
+    assert isinstance(cantools.__version__, str)

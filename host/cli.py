@@ -239,6 +239,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as e:
         print(f"impctl {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

@@ -109,8 +109,15 @@ def run_float(
     duration_s: float | None = None,
     arm: ArmParams = DEFAULT_ARM,
     step_s: float = 0.5e-3,
+    latency: float = 0.0,
+    differenced_rates: bool = False,
 ) -> Trajectory:
-    """Run the float law on the float plant for the scenario."""
+    """Run the float law on the float plant for the scenario.
+
+    ``latency`` (a fraction of the control period) delays each new torque as the axis boards'
+    computation does; ``differenced_rates`` makes the law see q̇ as the change of q over the
+    last period, as the firmware's encoder differences do. Both default to the ideal law.
+    """
     duration = scenario.duration_s if duration_s is None else duration_s
     plant = Plant(arm=arm, wall=scenario.wall, step_s=step_s, q=joints_for(scenario.start, arm))
     dt = 1.0 / rate_hz
@@ -118,13 +125,20 @@ def run_float(
     sense_every = max(1, round(rate_hz / scenario.sense_rate_hz))
     sensed = None
     traj = Trajectory()
+    tau_held = np.zeros(3)
+    q_prev = plant.q.copy()
     for k in range(ticks):
         t = k * dt
         inv = scenario.invader.position(t) if scenario.invader is not None else None
         if inv is not None and k % sense_every == 0:
             sensed = inv
         command = scenario.command_for(t, sensed)
-        tau = saturate_torque(command.impedance(arm).torque(plant.q, plant.qd), arm)
+        qd_seen = plant.qd
+        if differenced_rates:
+            qd_seen = (plant.q - q_prev) / dt if k else np.zeros(3)
+            q_prev = plant.q.copy()
+        tau_new = saturate_torque(command.impedance(arm).torque(plant.q, qd_seen), arm)
+        tau = tau_new if latency == 0.0 else tau_held
         traj.t.append(t)
         traj.q.append(plant.q.copy())
         traj.qd.append(plant.qd.copy())
@@ -132,5 +146,10 @@ def run_float(
         traj.tau.append(tau)
         traj.invader.append(inv)
         traj.contact_force.append(plant.external_force(plant.q, plant.qd))
-        plant.advance(tau, dt)
+        if latency == 0.0:
+            plant.advance(tau, dt)
+        else:
+            plant.advance(tau_held, latency * dt)
+            plant.advance(tau_new, (1.0 - latency) * dt)
+            tau_held = tau_new
     return traj

@@ -64,7 +64,8 @@ def figure3(seed: int = 0) -> Scenario:
     """Target acquisition in the vertical plane while an invader crosses the straight path."""
     start = np.array([0.95, 0.0, 0.45])
     target = np.array([0.50, 0.0, 1.00])
-    cmd = ImpedanceCommand(x0=target, k=isotropic(400.0), b=isotropic(45.0), error_limit=0.08)
+    # Gains the rig holds at 25 Hz with its compute latency (K = 400 N/m limit-cycles there).
+    cmd = ImpedanceCommand(x0=target, k=isotropic(200.0), b=isotropic(30.0), error_limit=0.08)
     rng = np.random.default_rng(seed)
     invader = Invader(
         start=np.array([0.45, 0.0, 0.60]) + rng.uniform(-0.03, 0.03, 3) * [1, 0, 1],

@@ -163,3 +163,14 @@ def test_float_contact_force_within_5_percent():
     s = closedloop.summarize(sc, closedloop.run_float(sc))
     assert s.expected_force_n > 0
     assert s.force_error < 0.05
+
+
+def test_float_twin_with_board_latency_and_differenced_rates():
+    sc = scenarios.figure3(seed=0)
+    ideal = closedloop.run_float(sc, rate_hz=25)
+    same = closedloop.run_float(sc, rate_hz=25, latency=0.0, differenced_rates=False)
+    np.testing.assert_array_equal(np.array(ideal.x), np.array(same.x))
+    late = closedloop.run_float(sc, rate_hz=25, latency=0.6, differenced_rates=True)
+    s = closedloop.summarize(sc, late)
+    assert s.collisions == 0 and s.final_error_m < 5e-3
+    assert np.max(np.abs(np.array(late.x) - np.array(ideal.x))) > 1e-3  # it does differ

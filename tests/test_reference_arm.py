@@ -126,7 +126,8 @@ def test_joints_for_inverts_forward(x, y, z):
     xyz = np.array([x, y, z])
     if np.linalg.norm(xyz - [0, 0, DEFAULT_ARM.base_height]) < 0.3:
         return
-    np.testing.assert_allclose(spherical.forward(joints_for(xyz)), xyz, atol=1e-12)
+    # metres, absolute: near the vertical axis the angles are ill-conditioned (~1e-10 m)
+    np.testing.assert_allclose(spherical.forward(joints_for(xyz)), xyz, rtol=0, atol=1e-9)
 
 
 lengths3 = np.array([1.0, 2.0, 3.0])

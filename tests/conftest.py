@@ -2,7 +2,16 @@
 
 from pathlib import Path
 
+import os
+
 import pytest
+from hypothesis import settings
+
+# In CI the examples are derived from each test's name, so a run is reproducible; locally they
+# stay random, to keep finding new cases.
+settings.register_profile("ci", derandomize=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 from impctl.firmware import generate, hardware
 from impctl.firmware.assembler import Assembler
 

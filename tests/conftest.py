@@ -1,8 +1,7 @@
 """Shared helpers: assemble a small test program against the generated include."""
 
-from pathlib import Path
-
 import os
+from pathlib import Path
 
 import pytest
 from hypothesis import settings

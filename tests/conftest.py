@@ -1,4 +1,4 @@
-"""Shared helpers: assemble a small test program against the generated include."""
+"""Shared helpers: assemble a small test program against the generated include; the CI profile."""
 
 import os
 from pathlib import Path
@@ -6,13 +6,14 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
+from impctl.firmware import generate, hardware
+from impctl.firmware.assembler import Assembler
+
 # In CI the examples are derived from each test's name, so a run is reproducible; locally they
 # stay random, to keep finding new cases.
 settings.register_profile("ci", derandomize=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
-from impctl.firmware import generate, hardware
-from impctl.firmware.assembler import Assembler
 
 
 @pytest.fixture

@@ -5,7 +5,6 @@ from pathlib import Path
 
 import pytest
 from hypothesis import settings
-
 from impctl.firmware import generate, hardware
 from impctl.firmware.assembler import Assembler
 

@@ -96,8 +96,7 @@ class Board:
         core_cls = CORES.get(self.config.core)
         if core_cls is None:
             raise ValueError(f"unknown core {self.config.core!r}: choose from {sorted(CORES)}")
-        self.core: Core = core_cls(rom, None, self._bad_write, self._writable, self._in,
-                                   self._out)
+        self.core: Core = core_cls(rom, self._bad_write, self._writable, self._in, self._out)
 
     # -- memory ----------------------------------------------------------------------------
     @staticmethod

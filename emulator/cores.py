@@ -104,8 +104,8 @@ class CppCore(Core):
     name = "z80"
     _BREAK = 1
 
-    def __init__(self, rom: bytes, read_mem_hook: Callable[[int], int] | None,
-                 write_hook: Callable[[int, int], None], writable: Callable[[int], bool],
+    def __init__(self, rom: bytes, write_hook: Callable[[int, int], None],
+                 writable: Callable[[int], bool],
                  io_read: IoRead, io_write: IoWrite) -> None:
         super().__init__()
         m = z80.Z80Machine()
@@ -247,8 +247,8 @@ class PyCore(Core):
 
     name = "z80-python"
 
-    def __init__(self, rom: bytes, read_mem_hook: Callable[[int], int] | None,
-                 write_hook: Callable[[int, int], None], writable: Callable[[int], bool],
+    def __init__(self, rom: bytes, write_hook: Callable[[int, int], None],
+                 writable: Callable[[int], bool],
                  io_read: IoRead, io_write: IoWrite) -> None:
         super().__init__()
         self.mem = bytearray(0x10000)

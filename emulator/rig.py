@@ -109,19 +109,29 @@ class Rig:
         for msg in frames:
             self.bus.submit(SUPERVISOR, msg, self.t)
 
-    def boot(self) -> None:
-        """Let the boards start (the supervisor commands only once they broadcast), with the
-        arm held still: the plant does not advance during boot."""
-        t_end = self.t + self.budget_t
-        for node in (1, 2, 3):
-            self.boards[node].run_until(t_end)
-        self.t = t_end
+    def boot(self, midway: Callable[[], None] | None = None) -> None:
+        """Let the boards start, with the arm held still (the plant does not advance during
+        boot); ``midway`` runs halfway through, once the boards listen (the supervisor's
+        first command)."""
+        for t_end in (self.t + self.budget_t // 2, self.t + self.budget_t):
+            for node in (1, 2, 3):
+                self.boards[node].run_until(t_end)
+            self.t = t_end
+            if midway is not None:
+                midway()
+                midway = None
 
-    def step(self) -> None:
+    def step(self, midway: Callable[[], None] | None = None) -> None:
         """One control period in slices: the boards run (with bus traffic) while the plant
-        integrates with the torques the DACs hold, and the encoders follow the plant."""
+        integrates with the torques the DACs hold, and the encoders follow the plant.
+        ``midway`` runs halfway through the period (the supervisor sends then, so that a
+        command is committed before the next tick adopts its parameter set)."""
         t_end = self.t + self.budget_t
+        t_mid = self.t + self.budget_t // 2
         while self.t < t_end:
+            if midway is not None and self.t >= t_mid:
+                midway()
+                midway = None
             nxt = min(t_end, self.t + self.slice_t)
             tau = self.torques()
             for node in (1, 2, 3):

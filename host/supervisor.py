@@ -23,7 +23,6 @@ def run_rig(sc: Scenario, rate_hz: int = 25, duration_s: float | None = None,
     """Run ``sc`` with the emulated boards in the loop; the same bookkeeping as the float twin."""
     plant = Plant(wall=sc.wall, q=joints_for(sc.start))
     rig = Rig(plant, rate_hz=rate_hz, core=core)
-    rig.boot()
     enc = Encoder()
     duration = sc.duration_s if duration_s is None else duration_s
     ticks = round(duration * rate_hz)
@@ -31,16 +30,21 @@ def run_rig(sc: Scenario, rate_hz: int = 25, duration_s: float | None = None,
     traj = closedloop.Trajectory()
     sensed = None
     last = None
-    for k in range(ticks):
-        t = k / rate_hz
+    def command(t: float) -> None:
+        """Sense at time t and send the parameter set for the tick that starts at t, if new."""
+        nonlocal sensed, last
         inv = sc.invader.position(t) if sc.invader is not None else None
-        if inv is not None and k % sense_every == 0:
+        if inv is not None and round(t * rate_hz) % sense_every == 0:
             sensed = inv
-        cmd = sc.command_for(t, sensed)
-        params = params_from_command(cmd)
+        params = params_from_command(sc.command_for(t, sensed))
         if params != last:
             rig.send(enc.frames(params))  # a whole parameter set, committed atomically
             last = params
+
+    rig.boot(midway=lambda: command(0.0))
+    for k in range(ticks):
+        t = k / rate_hz
+        inv = sc.invader.position(t) if sc.invader is not None else None
         traj.t.append(t)
         traj.q.append(plant.q.copy())
         traj.qd.append(plant.qd.copy())
@@ -48,7 +52,7 @@ def run_rig(sc: Scenario, rate_hz: int = 25, duration_s: float | None = None,
         traj.tau.append(rig.torques())
         traj.invader.append(inv)
         traj.contact_force.append(plant.external_force(plant.q, plant.qd))
-        rig.step()
+        rig.step(midway=lambda k=k: command((k + 1) / rate_hz))
         if progress is not None:
             progress(k + 1, ticks)
     return RigRun(traj, rig)

@@ -145,6 +145,14 @@ def cmd_cycles(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from impctl.host import bench
+
+    r = bench.bench(args.rate, args.seconds, tuple(args.core or ("z80", "z80-python")))
+    print(json.dumps(r, indent=2) if args.json else bench.format_bench(r))
+    return 0
+
+
 def positive(kind: type, name: str, lo: float = 0.0, hi: float = float("inf")):
     """An argparse type that checks lo < value ≤ hi and names the flag in its error."""
 
@@ -214,6 +222,15 @@ def build_parser() -> argparse.ArgumentParser:
     cy.add_argument("--core", choices=["z80", "z80-python"], default="z80")
     cy.add_argument("--json", action="store_true")
     cy.set_defaults(func=cmd_cycles)
+
+    be = sub.add_parser("bench", help="real-time factor of the lockstep rig on each core")
+    be.add_argument("--rate", type=positive(int, "--rate", 0, 300), default=200)
+    be.add_argument("--seconds", type=positive(float, "--seconds", 0, 600), default=1.0,
+                    help="simulated seconds per core")
+    be.add_argument("--core", action="append", choices=["z80", "z80-python"],
+                    help="a core to measure (repeatable; default both)")
+    be.add_argument("--json", action="store_true")
+    be.set_defaults(func=cmd_bench)
 
     r = sub.add_parser("run", help="run one of the paper's experiments closed-loop")
     r.add_argument("scenario", choices=["figure3", "contact", "free"])

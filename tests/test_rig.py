@@ -52,3 +52,15 @@ def test_bus_log_is_candump_and_decodes_with_the_dbc(tmp_path):
             pass
     assert decoded == len(lines)
     assert isinstance(cantools.__version__, str)
+
+
+def test_bench_reports_both_cores(capsys):
+    import json
+
+    from impctl.host.cli import main
+
+    assert main(["bench", "--rate", "25", "--seconds", "0.08", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert set(r["cores"]) == {"z80", "z80-python"}
+    for c in r["cores"].values():
+        assert c["real_time_factor"] > 0 and c["t_states_per_s"] > 0 and c["overruns"] == 0

@@ -112,8 +112,6 @@ class CppCore(Core):
         self.m = m
         self.rom = rom
         m.set_memory_block(0, rom)
-        self._writable = writable
-        self._write_hook = write_hook
 
         def on_write(addr: int, value: int) -> None:
             write_hook(addr, value)

@@ -185,14 +185,8 @@ class Assembler:
             where = at.where() if at else name
             raise AsmError([f"{where}: cannot read '{name}': {e.strerror}"]) from None
         out: list[Statement] = []
-        for n, raw in enumerate(text.splitlines(), 1):
-            line = Line(name, n, raw)
-            try:
-                st = self._parse(line)
-            except ExprError as e:
-                raise AsmError([f"{line.where()}: {e}"]) from None
-            if st is None:
-                continue
+        for st in self._statements(text, name):
+            line = st.line
             if st.op == "include":
                 if len(st.args) != 1 or not re.fullmatch(r"[\"'].*[\"']", st.args[0]):
                     raise AsmError([f"{line.where()}: INCLUDE expects one quoted file name"])
@@ -204,6 +198,21 @@ class Assembler:
             out.append(st)
             if st.op == "end":
                 break
+        return out
+
+    def _statements(self, text: str, name: str) -> list[Statement]:
+        """The statements of one source text (blank and comment-only lines dropped)."""
+        out = []
+        for n, raw in enumerate(text.splitlines(), 1):
+            line = Line(name, n, raw)
+            try:
+                st = self._parse(line)
+            except ExprError as e:
+                raise AsmError([f"{line.where()}: {e}"]) from None
+            if st is not None:
+                out.append(st)
+                if st.op == "end":  # END ends the source: later lines are not read
+                    break
         return out
 
     def _find(self, here: Path, name: str) -> Path:
@@ -299,16 +308,10 @@ class Assembler:
 
     def assemble_text(self, text: str, name: str = "<text>") -> Image:
         stmts = []
-        for n, raw in enumerate(text.splitlines(), 1):
-            line = Line(name, n, raw)
-            try:
-                st = self._parse(line)
-            except ExprError as e:
-                raise AsmError([f"{line.where()}: {e}"]) from None
-            if st is not None:
-                if st.op == "include":
-                    raise AsmError([f"{line.where()}: INCLUDE needs a file, not text"])
-                stmts.append(st)
+        for st in self._statements(text, name):
+            if st.op == "include":
+                raise AsmError([f"{st.line.where()}: INCLUDE needs a file, not text"])
+            stmts.append(st)
         return self.assemble(stmts)
 
     def assemble(self, stmts: list[Statement]) -> Image:

@@ -220,43 +220,9 @@ tick_no_swap:
         out (PORT_DAC_LO), a
         ld a, h
         out (PORT_DAC_HI), a
-        ld a, (ping_pending)
-        or a
-        jr z, tick_end
-        xor a
-        ld (ping_pending), a
-        ld a, (node_id)
-        ld (tx_buf + OFS_PONG_NODE), a
-        ld a, FW_VERSION
-        ld (tx_buf + OFS_PONG_FW_VERSION), a
-        ld a, (tick_count)
-        ld (tx_buf + OFS_PONG_TICK), a
-        ld hl, ID_PONG_BASE
-        call node_id_plus
-        ld b, DLC_PONG
-        call can_send
-tick_end:
+        call answer_ping
         out (PORT_WDT), a
         ret
-
-; ---------------------------------------------------------------------------------------------
-; isr_timer -- control-rate timer: ask the main loop for a tick (count an overrun if the last
-; request is still unserved).  clobbers: nothing
-; ---------------------------------------------------------------------------------------------
-isr_timer:
-        push af
-        ld a, (tick_flag)
-        or a
-        jr z, isr_timer_set
-        ld a, (overruns)
-        inc a
-        ld (overruns), a
-isr_timer_set:
-        ld a, 1
-        ld (tick_flag), a
-        pop af
-        ei
-        reti
 
 ; ---------------------------------------------------------------------------------------------
 ; isr_can_rx -- CAN receive: up to RX_PER_ISR frames per entry.
@@ -421,6 +387,7 @@ tc_jump:
 
         INCLUDE "law.asm"
         INCLUDE "math.asm"
+        INCLUDE "node.asm"
         INCLUDE "can.asm"
         INCLUDE "tables.inc"
 

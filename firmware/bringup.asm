@@ -99,43 +99,9 @@ tick:
         call node_id_plus
         ld b, DLC_JOINT_STATE
         call can_send
-        ld a, (ping_pending)
-        or a
-        jr z, tick_end
-        xor a
-        ld (ping_pending), a
-        ld a, (node_id)
-        ld (tx_buf + OFS_PONG_NODE), a
-        ld a, FW_VERSION
-        ld (tx_buf + OFS_PONG_FW_VERSION), a
-        ld a, (tick_count)
-        ld (tx_buf + OFS_PONG_TICK), a
-        ld hl, ID_PONG_BASE
-        call node_id_plus
-        ld b, DLC_PONG
-        call can_send
-tick_end:
+        call answer_ping
         out (PORT_WDT), a
         ret
-
-; ---------------------------------------------------------------------------------------------
-; isr_timer -- control-rate timer interrupt: ask the main loop for a tick.
-;   clobbers: nothing;  T-states: 47 (+31 when the previous tick had not started: overrun)
-; ---------------------------------------------------------------------------------------------
-isr_timer:
-        push af
-        ld a, (tick_flag)
-        or a
-        jr z, isr_timer_set
-        ld a, (overruns)
-        inc a
-        ld (overruns), a
-isr_timer_set:
-        ld a, 1
-        ld (tick_flag), a
-        pop af
-        ei
-        reti
 
 ; ---------------------------------------------------------------------------------------------
 ; isr_can_rx -- CAN receive interrupt: drain up to RX_PER_ISR frames, flag PINGs for us.
@@ -187,6 +153,7 @@ isr_can_tx:
         ei
         reti
 
+        INCLUDE "node.asm"
         INCLUDE "can.asm"
 
 ; ---- IM 2 vector table -------------------------------------------------------------------------

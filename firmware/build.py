@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
@@ -64,15 +65,23 @@ def build(name: str = "bringup", out_dir: Path | None = None,
           rate_hz: int = DEFAULT_RATE_HZ) -> Build:
     """Assemble firmware ``name`` for a control rate; with ``out_dir``, write the
     .bin/.hex/.lst/.sym/.sym.json (and the generated .inc files)."""
-    source = FIRMWARE_DIR / SOURCES[name]
+    return build_source(FIRMWARE_DIR / SOURCES[name], out_dir, rate_hz, name)
+
+
+def build_source(source: Path, out_dir: Path | None = None, rate_hz: int = DEFAULT_RATE_HZ,
+                 name: str | None = None) -> Build:
+    """Assemble any source with the generated includes available. Outputs (and a copy of the
+    generated includes) are written to ``out_dir`` only when assembly succeeds."""
+    name = name or Path(source).stem
     extra = golden.constants_for_include(golden.AxisConstants(rate_hz=int(rate_hz)))
     with tempfile.TemporaryDirectory() as tmp:
-        gen_dir = Path(out_dir) if out_dir is not None else Path(tmp)
-        generate.write(gen_dir, extra)
-        image = Assembler(include_dirs=[gen_dir]).assemble_file(source)
+        generate.write(Path(tmp), extra)
+        image = Assembler(include_dirs=[Path(tmp)]).assemble_file(source)
         paths: dict[str, Path] = {}
         if out_dir is not None:
             paths = write_all(image, Path(out_dir), name, hardware.ROM_SIZE)
+            for inc in ("impctl.inc", "tables.inc"):
+                shutil.copy(Path(tmp) / inc, Path(out_dir) / inc)
             paths["inc"] = Path(out_dir) / "impctl.inc"
     routines = routine_entries(image)
     if "json" in paths:

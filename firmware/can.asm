@@ -47,17 +47,3 @@ cs_go:
         out (PORT_CAN_CMD), a
         or a                    ; CF clear: queued
         ret
-
-; ---------------------------------------------------------------------------------------------
-; node_id_plus -- identifier of this node's member of a message family.
-;   in:       HL = family base identifier
-;   out:      HL = base + node_id
-;   clobbers: AF, DE
-;   T-states: 35
-; ---------------------------------------------------------------------------------------------
-node_id_plus:
-        ld a, (node_id)
-        ld e, a
-        ld d, 0
-        add hl, de
-        ret

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from impctl.reference import spherical
+from impctl.reference.impedance import OBSTACLE_PEAK_RATIO
 
 from . import golden
 
@@ -18,7 +19,6 @@ F_MAX = 40.0  # N per component of the commanded force
 ELIM_MAX = 0.12  # m
 HILL_PEAK_MAX = 45.0  # N per hill
 HILL_R = (0.06, 0.5)  # m
-PEAK_RATIO = 6.0 * 16.0 / (25.0 * math.sqrt(5.0))  # peak force of a hill = ratio · A / R
 
 
 @dataclass
@@ -44,7 +44,7 @@ def hill_counts(radius: float, peak: float) -> tuple[int, int]:
     """(ι, gain) counts for a hill of radius R (m) and peak force (N): gain = 6A/R²."""
     iota = int(round(64.0 / radius**2))
     r_eff = 1.0 / math.sqrt(iota / 64.0)
-    height = peak * r_eff / PEAK_RATIO
+    height = peak * r_eff / OBSTACLE_PEAK_RATIO
     return iota, int(round(6.0 * height / r_eff**2 * 4))
 
 

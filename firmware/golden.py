@@ -156,6 +156,11 @@ class ParamSet:
             (self.rate_limit, self.torque_limit, 0),
         ]
 
+    def k_matrix(self) -> tuple[tuple[int, int, int], ...]:
+        """The symmetric K (counts of 2^-4 N/m) from its diagonal and off-diagonal records."""
+        (k11, k22, k33), (k12, k13, k23) = self.k_diag, self.k_off
+        return ((k11, k12, k13), (k12, k22, k23), (k13, k23, k33))
+
     def to_bytes(self) -> bytes:
         out = bytearray()
         for rec in self.records():
@@ -255,9 +260,7 @@ def tick(axis: int, inp: TickInputs, p: ParamSet, c: AxisConstants) -> TickTrace
     lim = max(0, p.elim) << 15
     e32 = [max(-lim, min(lim, sat32((p.x0[j] << 15) - t.x[j]))) for j in range(3)]
     t.e = [rnd16s(v, 11) for v in e32]
-    k11, k22, k33 = p.k_diag
-    k12, k13, k23 = p.k_off
-    kmat = ((k11, k12, k13), (k12, k22, k23), (k13, k23, k33))
+    kmat = p.k_matrix()
     f32 = [0, 0, 0]
     for i in range(3):
         for j in range(3):

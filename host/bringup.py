@@ -10,7 +10,7 @@ import numpy as np
 from impctl.emulator.board import Board, BoardConfig
 from impctl.emulator.bus_link import BusLink
 from impctl.emulator.profiler import Profiler
-from impctl.firmware.build import build
+from impctl.firmware.build import build, build_source
 from impctl.protocol import dbc
 
 
@@ -26,23 +26,14 @@ def build_outputs(out: Path, name: str = "bringup") -> dict:
 
 
 def assemble_source(source: Path, out: Path) -> dict:
-    """Assemble any source file with the generated include available; write outputs on success."""
-    import tempfile
-
-    from impctl.firmware import generate, hardware
-    from impctl.firmware.assembler import Assembler
-    from impctl.firmware.outputs import write_all
-
-    with tempfile.TemporaryDirectory() as tmp:
-        generate.write(Path(tmp))
-        image = Assembler(include_dirs=[Path(tmp)]).assemble_file(source)
-    paths = write_all(image, out, source.stem, hardware.ROM_SIZE)
+    """Assemble any source file with the generated includes available; outputs on success."""
+    b = build_source(source, out)
     return {
         "firmware": str(source),
-        "size_bytes": len(image.memory),
-        "symbols": len(image.symbols),
-        "routines": 0,
-        "outputs": {k: str(p) for k, p in sorted(paths.items())},
+        "size_bytes": b.size,
+        "symbols": len(b.image.symbols),
+        "routines": len(b.routines),
+        "outputs": {k: str(p) for k, p in sorted(b.paths.items())},
     }
 
 

@@ -20,8 +20,7 @@ from .bringup import busy_summary
 def float_counts(axis: int, s: domain.Sample, c: golden.AxisConstants) -> float:
     """The float law at the sample's quantized inputs, in DAC counts (limits applied)."""
     p = s.params
-    k = np.array([[p.k_diag[0], p.k_off[0], p.k_off[1]], [p.k_off[0], p.k_diag[1], p.k_off[2]],
-                  [p.k_off[1], p.k_off[2], p.k_diag[2]]]) / 16.0
+    k = np.array(p.k_matrix()) / 16.0
     hills = [HillSpec(np.array(p.obs_c[o]) * 2.0**-14, p.obs_iota[o] / 64.0,
                       p.obs_gain[o] / 4.0)
              for o in range(2) if p.flags & (golden.FLAG_OBS0 << o)]

@@ -1,0 +1,60 @@
+; node.asm -- routines every impctl node firmware shares (bring-up and axis).
+;
+; They use the RAM names both firmwares define: node_id, tick_flag, tick_count, overruns,
+; ping_pending, tx_buf; and FW_VERSION.
+
+; ---------------------------------------------------------------------------------------------
+; isr_timer -- control-rate timer interrupt: ask the main loop for a tick, counting an overrun
+; when the previous request is still unserved.
+;   clobbers: nothing;  T-states: 88 (+31 on an overrun), RETI included
+; ---------------------------------------------------------------------------------------------
+isr_timer:
+        push af
+        ld a, (tick_flag)
+        or a
+        jr z, isr_timer_set
+        ld a, (overruns)
+        inc a
+        ld (overruns), a
+isr_timer_set:
+        ld a, 1
+        ld (tick_flag), a
+        pop af
+        ei
+        reti
+
+; ---------------------------------------------------------------------------------------------
+; answer_ping -- queue PONG_<node> (node, firmware version, tick count) if a PING for this
+; node arrived since the last tick.
+;   in: ping_pending;  out: ping_pending = 0;  clobbers: AF, BC, DE, HL
+; ---------------------------------------------------------------------------------------------
+answer_ping:
+        ld a, (ping_pending)
+        or a
+        ret z
+        xor a
+        ld (ping_pending), a
+        ld a, (node_id)
+        ld (tx_buf + OFS_PONG_NODE), a
+        ld a, FW_VERSION
+        ld (tx_buf + OFS_PONG_FW_VERSION), a
+        ld a, (tick_count)
+        ld (tx_buf + OFS_PONG_TICK), a
+        ld hl, ID_PONG_BASE
+        call node_id_plus
+        ld b, DLC_PONG
+        jp can_send
+
+; ---------------------------------------------------------------------------------------------
+; node_id_plus -- identifier of this node's member of a message family.
+;   in:       HL = family base identifier
+;   out:      HL = base + node_id
+;   clobbers: AF, DE
+;   T-states: 35
+; ---------------------------------------------------------------------------------------------
+node_id_plus:
+        ld a, (node_id)
+        ld e, a
+        ld d, 0
+        add hl, de
+        ret

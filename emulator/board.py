@@ -72,6 +72,11 @@ class Board:
     config: BoardConfig = field(default_factory=BoardConfig)
     on_transmit: Callable[[can.Message, int], None] | None = None
     """Called with each frame the firmware sends and the T-state its transmission starts."""
+    io_listeners: list[Callable[[int, int, int], None]] = field(default_factory=list)
+    """Called as listener(t, port, value) after every OUT the firmware does (probes)."""
+    irq_listeners: list[Callable[[int, int], None]] = field(default_factory=list)
+    """Called as listener(t, vector) at every interrupt the CPU accepts, ``t`` the T-state
+    at which the acknowledge began (probes)."""
 
     def __post_init__(self) -> None:
         if len(self.rom) > hw.ROM_SIZE:
@@ -174,6 +179,8 @@ class Board:
             self.can.tx_data[port - P["PORT_CAN_TX_DATA"]] = value
         elif P["PORT_CAN_FILT"] <= port < P["PORT_CAN_FILT"] + 5:
             self.can.write_filter(port - P["PORT_CAN_FILT"], value)
+        for listen in self.io_listeners:
+            listen(t, port, value)
 
     def _can_cmd(self, value: int) -> None:
         bits = hw.CAN_BITS
@@ -275,6 +282,8 @@ class Board:
             self.core.trace(self.core.pc, self.core.sp)
         if not self.core.accept_interrupt(vec):
             return False
+        for listen in self.irq_listeners:
+            listen(t0, vec)
         if vec == hw.VECTORS["VEC_TIMER"]:
             self._timer_pending = False
             rec = TickRecord(len(self.ticks), self._next_edge - self.config.budget_t, t0)

@@ -92,6 +92,11 @@ class Core:
             self._halt_since = None
 
     @property
+    def halting(self) -> bool:
+        """Is the CPU halted now?"""
+        return self._halt_since is not None
+
+    @property
     def halted_now(self) -> int:
         """Halted T-states including a HALT still in progress."""
         extra = self.t - self._halt_since if self._halt_since is not None else 0

@@ -41,6 +41,9 @@ class Profiler:
     entries: dict[int, str]
     core: Core
     stats: dict[str, RoutineStats] = field(default_factory=dict)
+    extra_breaks: set[int] = field(default_factory=set)
+    """Further addresses the C++ core stops at, so that a tracer chained behind the profiler
+    sees them (wait loops, HALTs are always seen)."""
     _stack: list[_Frame] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -49,7 +52,8 @@ class Profiler:
 
     def _sync_breakpoints(self) -> None:
         if isinstance(self.core, CppCore):
-            self.core.set_breakpoints(set(self.entries) | {f.ret for f in self._stack})
+            self.core.set_breakpoints(set(self.entries) | self.extra_breaks
+                                      | {f.ret for f in self._stack})
 
     def on_instruction(self, pc: int, sp: int) -> None:
         t = self.core.t
@@ -69,6 +73,17 @@ class Profiler:
             changed = True
         if changed:
             self._sync_breakpoints()
+
+    @property
+    def stack(self) -> list[str]:
+        """The routines the CPU is in now, outermost first."""
+        return [f.name for f in self._stack]
+
+    def detach(self) -> None:
+        """Stop tracing: the core runs without the profiler's stops from here on."""
+        self.core.trace = None
+        if isinstance(self.core, CppCore):
+            self.core.set_breakpoints(set())
 
     def report(self) -> dict[str, dict[str, int]]:
         """Per routine: calls, and min/max/mean inclusive T-states per call."""

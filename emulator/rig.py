@@ -39,6 +39,10 @@ class BusModel:
     frames: list[tuple[int, int, can.Message]] = field(default_factory=list)
     """(end of transmission in T-states, sender, frame)."""
     listeners: list[Callable[[can.Message], None]] = field(default_factory=list)
+    observers: list[Callable[[int, int, int, int, can.Message], None]] = field(
+        default_factory=list)
+    """Called as observer(queued_t, start_t, end_t, sender, frame) for every frame the bus
+    carries: when it was submitted, when its SOF went on the wire, when it ended."""
     tamper: Callable[[int, can.Message], can.Message | None] | None = None
     """Fault injection: maps each submitted frame (and its sender) to the frame the wire
     carries, or None to drop it."""
@@ -66,6 +70,8 @@ class BusModel:
                 board.deliver(out, at_t=end)
         for listen in self.listeners:
             listen(out)
+        for observe in self.observers:
+            observe(t, start, end, sender, out)
         return end
 
 
@@ -85,6 +91,9 @@ class Rig:
     bitrate: int = 1_000_000
     slice_t: int = 1000
     arm: ArmParams = DEFAULT_ARM
+    sample_listeners: list[Callable[[int], None]] = field(default_factory=list)
+    """Called as listener(t) each time the encoders are sampled from the plant (every slice
+    of a period)."""
 
     def __post_init__(self) -> None:
         fw = cached("axis", self.rate_hz)
@@ -170,6 +179,8 @@ class Rig:
             self.plant.advance(tau, (nxt - self.t) / self.clock_hz)
             self._sample_encoders()
             self.t = nxt
+            for listen in self.sample_listeners:
+                listen(nxt)
 
     def dac_latency(self, ticks: int) -> np.ndarray:
         """(ticks × 3) fractions of each control period at which each axis's new torque took

@@ -396,6 +396,7 @@ tick_pwait:                             ; the other axes' partials of this tick,
         or a
         sbc hl, de
         jr c, tick_pwait
+tick_ptimeout:
         ld a, (safe)                    ; missing: the rest of this tick on the safe set
         or SAFE_PARTIAL
         ld (safe), a

@@ -17,6 +17,12 @@ FIRMWARE_DIR = Path(__file__).parent
 SOURCES = {"bringup": "bringup.asm", "axis": "axis.asm"}
 DEFAULT_RATE_HZ = 50
 """The highest control rate at which the worst-case tick fits (see `impctl cycles`)."""
+WAIT_PHASES: dict[str, str | None] = {
+    "tick_wait": "state_wait", "tick_fresh": None,
+    "tick_pwait": "partial_wait", "tick_sum": None, "tick_ptimeout": None,
+}
+"""Labels of the axis firmware that open (a phase name) and close (None) the tick's busy-wait
+loops, so that a probe can tell waiting from working inside ``tick``."""
 
 
 @dataclass
@@ -36,6 +42,12 @@ class Build:
 
     def symbol(self, name: str) -> int:
         return self.image.symbols[name]
+
+    @property
+    def phases(self) -> dict[int, str | None]:
+        """:data:`WAIT_PHASES` by address (empty for a firmware without those labels)."""
+        sym = self.image.symbols
+        return {sym[k]: v for k, v in WAIT_PHASES.items() if k in sym}
 
 
 def routine_entries(image: Image) -> dict[int, str]:

@@ -9,6 +9,7 @@ import can
 import numpy as np
 from impctl.emulator.harness import AxisHarness, BoardsOnBus
 from impctl.emulator.profiler import Profiler
+from impctl.emulator.waves import Waves
 from impctl.firmware import domain, golden
 from impctl.firmware import hardware as hw
 from impctl.firmware.build import DEFAULT_RATE_HZ, Build, cached
@@ -71,6 +72,8 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
 
 
 WORKLOADS = ("worst", "worst+command", "worst+set", "typical", "idle")
+TIMELINES = ("worst", "worst+command")
+"""The workloads ``impctl cycles --timeline`` draws."""
 REPORTED = ("worst", "worst+command", "typical", "idle")
 """The workloads whose ticks must fit the budget; worst+set (a whole parameter set arriving
 during one tick) is shown for information."""
@@ -114,10 +117,12 @@ def _one_record_set(enc: Encoder, params: golden.ParamSet, k: int) -> list[can.M
 
 
 def _run_workload(fw, wl: str, s: domain.Sample, period_t: int, ticks: int, core: str,
-                  clock_hz: int, hb_offset_t: int, cmd_offset_t: int) -> dict:
+                  clock_hz: int, hb_offset_t: int, cmd_offset_t: int,
+                  record: bool = False) -> dict:
     """One run of the three boards on the bus: boot, arm with the workload's set, warm-up
     ticks, then ``ticks`` measured ticks. Per axis: the measured ticks' records, timer edges
-    missed in them, the routine profile."""
+    missed in them, the routine profile; with ``record``, ``"waves"``: the measured ticks'
+    waveforms (:class:`~impctl.emulator.waves.Waves`)."""
     h = BoardsOnBus(fw, core, period_t=period_t, clock_hz=clock_hz, hb_offset_t=hb_offset_t)
     prof = Profiler(fw.routines, h.boards[PROFILED_AXIS].core)
     h.run_until(period_t // 2)  # boot: init runs, then the CPUs halt
@@ -149,7 +154,10 @@ def _run_workload(fw, wl: str, s: domain.Sample, period_t: int, ticks: int, core
 
     h.run_ticks(WARMUP_TICKS, before_edge)
     base = {n: b.overruns for n, b in h.boards.items()}
+    waves = Waves(h, first_edge, profilers={PROFILED_AXIS: prof}) if record else None
     h.run_ticks(ticks, lambda k, e: before_edge(k + WARMUP_TICKS, e))
+    if waves is not None:
+        waves.stop()
     hb = dbc.message("HEARTBEAT").frame_id
     cmd_ends = [end for end, sender, m in h.bus.frames
                 if sender == 0 and m.arbitration_id != hb and cmd_t and end >= min(cmd_t)]
@@ -172,11 +180,16 @@ def _run_workload(fw, wl: str, s: domain.Sample, period_t: int, ticks: int, core
                   "commits": b.read_ram(h.sym["commits"], 1)[0] if "commits" in h.sym
                   else None}
     out["late_deliveries"] = h.late_deliveries
+    if waves is not None:
+        longest = max((t for b in h.boards.values() for t in b.ticks
+                       if t.edge_t >= first_edge and t.busy_t is not None),
+                      key=lambda t: t.busy_t)
+        out["recorded"] = (waves, longest.edge_t)
     return out
 
 
 def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK_HZ,
-           seed: int = 0, fw: Build | None = None) -> dict:
+           seed: int = 0, fw: Build | None = None, recorded: dict | None = None) -> dict:
     """Busy T-states per tick of the three axis boards, run together on the rig's bus model,
     per workload, at the rate the ROM is built for (``cached("axis", rate_hz)``, or ``fw``).
 
@@ -221,9 +234,11 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     late = 0
     for wl in WORKLOADS:
         s = workload(wl, np.random.default_rng(seed))
-        args = (ticks, core, clock_hz, budget // 2, cmd_offset)
+        args = (ticks, core, clock_hz, budget // 2, cmd_offset,
+                recorded is not None and wl in TIMELINES)
         at_rate = _run_workload(fw, wl, s, budget, *args)
         late += at_rate.pop("late_deliveries")
+        rec = at_rate.pop("recorded", None)
         run, period = at_rate, budget
         while any(a["overruns"] or a["ticks_done"] < ticks for a in run.values()
                   if isinstance(a, dict)):
@@ -233,6 +248,9 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
             period = max(2 * period, -(-longest * 5 // 4 // budget) * budget)
             run = _run_workload(fw, wl, s, period, *args)
             late += run.pop("late_deliveries")
+            rec = run.pop("recorded", None)
+        if rec is not None:
+            recorded[wl] = rec
         axes = []
         for n in (1, 2, 3):
             a, r = run[n], at_rate[n]

@@ -1,0 +1,140 @@
+"""A tick you can look at: one control period of the three axis boards drawn from their
+probes (routines as coloured spans by kind, the frames on the bus as blocks with their
+identifiers, each board's tick-done, the period and the budget line)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from impctl.emulator.waves import IDLE, Waves, frame_label
+
+KINDS: dict[str, str] = {
+    "law": "#4c72b0",
+    "multiply": "#dd8452",
+    "sin/cos": "#8172b3",
+    "wait": "#c44e52",
+    "interrupt": "#55a868",
+    "bus": "#937860",
+    "command": "#da8bc3",
+    "tick glue": "#b0b0b0",
+}
+"""The kinds of work a span shows, and their colours (halted time is left blank)."""
+
+
+def kind_of(routine: str) -> str | None:
+    """The kind a routine's (or wait phase's) time is drawn as; None for a halted CPU."""
+    if routine == "halt":
+        return None
+    if routine.endswith("_wait"):
+        return "wait"
+    if routine.startswith("isr_"):
+        return "interrupt"
+    if routine.startswith(("mul", "sq", "mq_")):
+        return "multiply"
+    if routine.startswith(("sin", "cos")):
+        return "sin/cos"
+    if routine.startswith(("send_", "can_", "crc8", "part_check", "node_id", "answer_")):
+        return "bus"
+    if routine.startswith(("cmd_", "rec_", "set_crc", "rej_", "row_lim", "cs_", "lim_")):
+        return "command"
+    if routine in ("tick", "main", IDLE):
+        return "tick glue"
+    return "law"
+
+
+@dataclass
+class Span:
+    t0: int
+    t1: int
+    routine: str
+
+
+@dataclass
+class TickView:
+    """One period from ``edge_t``: per axis the routine spans and its tick-done instant, and
+    the frames on the bus (start, end, label, sender), all in T-states from the edge."""
+
+    title: str
+    budget_t: int
+    spans: dict[int, list[Span]]
+    done: dict[int, int | None]
+    frames: list[tuple[int, int, str, int]]
+
+
+def tick_view(waves: Waves, edge_t: int, title: str) -> TickView:
+    """The period of ``waves`` that starts at the timer edge ``edge_t``."""
+    end = edge_t + waves.budget_t
+    spans: dict[int, list[Span]] = {}
+    done: dict[int, int | None] = {}
+    for node, probe in sorted(waves.probes.items()):
+        ch = probe.changes["routine"]
+        out: list[Span] = []
+        for (t0, name), (t1, _) in zip(ch, [*ch[1:], (end, "")], strict=True):
+            a, b = max(t0, edge_t), min(t1, end)
+            if a < b:
+                out.append(Span(a - edge_t, b - edge_t, str(name)))
+        spans[node] = out
+        strobes = [t for t, v in probe.changes["tick_done"] if v == 1 and edge_t <= t < end]
+        done[node] = strobes[0] - edge_t if strobes else None
+    frames = [(f.start_t - edge_t, f.end_t - edge_t, frame_label(f.msg), f.sender)
+              for f in waves.frames if f.end_t > edge_t and f.start_t < end]
+    return TickView(title, waves.budget_t, spans, done, frames)
+
+
+def plot(views: list[TickView], path: Path, clock_hz: int) -> Path:
+    """The views one above the other, one row per axis board and one for the bus."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    fig, axes = plt.subplots(len(views), 1, figsize=(15, 3.4 * len(views)), squeeze=False)
+    for ax, v in zip(axes[:, 0], views, strict=True):
+        rows = sorted(v.spans)
+        for i, node in enumerate(rows):
+            y = len(rows) - i
+            for kind, colour in KINDS.items():
+                bars = [(s.t0, s.t1 - s.t0) for s in v.spans[node] if kind_of(s.routine) == kind]
+                ax.broken_barh(bars, (y - 0.35, 0.7), facecolors=colour, linewidth=0)
+            top = {}  # label the longest stretches of the tick's own callees
+            for s in v.spans[node]:
+                if kind_of(s.routine) not in (None, "interrupt") and s.t1 - s.t0 > 900:
+                    top[s.routine] = max(top.get(s.routine, 0), s.t1 - s.t0)
+            for s in v.spans[node]:
+                if top.get(s.routine) == s.t1 - s.t0 and s.t1 - s.t0 > 900:
+                    ax.text((s.t0 + s.t1) / 2, y, s.routine, ha="center", va="center",
+                            fontsize=6.5, color="white", clip_on=True)
+            if v.done[node] is not None:
+                ax.plot([v.done[node]] * 2, [y - 0.45, y + 0.45], color="black", lw=1.5)
+        for start, end, label, sender in v.frames:
+            colour = "#333333" if sender == 0 else KINDS["bus"]
+            ax.broken_barh([(start, end - start)], (-0.3, 0.6), facecolors=colour,
+                           edgecolor="white", linewidth=0.3)
+            ax.text((start + end) / 2, -0.55, label.split(":")[-1], ha="center", va="top",
+                    fontsize=5.5, rotation=90, clip_on=True)
+        ax.axvline(0, color="black", lw=0.8)
+        ax.axvline(v.budget_t, color="#c44e52", lw=1.2, ls="--")
+        ax.text(v.budget_t, len(rows) + 0.55, f" budget {v.budget_t} T (next timer edge)",
+                color="#c44e52", fontsize=8, va="center")
+        worst = max((d for d in v.done.values() if d is not None), default=0)
+        ax.set_title(f"{v.title}: last tick-done at {worst} T "
+                     f"({100 * worst / v.budget_t:.1f} % of the period, "
+                     f"{1e6 * worst / clock_hz:.0f} µs)", fontsize=10, loc="left")
+        ax.set_yticks([len(rows) - i for i in range(len(rows))] + [0])
+        ax.set_yticklabels([f"axis {n}" for n in rows] + ["CAN bus"])
+        ax.set_ylim(-1.9, len(rows) + 0.9)
+        ax.set_xlim(-0.01 * v.budget_t, 1.02 * v.budget_t)
+        ax.set_xlabel(f"T-states after the timer edge ({clock_hz / 1e6:g} MHz)")
+        ax.grid(axis="x", alpha=0.3)
+    handles = [Patch(color=c, label=k) for k, c in KINDS.items()]
+    handles += [Patch(color="#333333", label="supervisor frame"),
+                Patch(color="white", ec="black", label="| tick done")]
+    fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8,
+               frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path

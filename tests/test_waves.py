@@ -1,0 +1,281 @@
+"""The VCD waveforms: read back with a VCD reader, the CAN line decoded by a decoder written
+here from the CAN 2.0A specification (not the generator reversed), and every frame of the bus
+log found in it, ending where the bus model freed the bus; the probes' signals agree with the
+board's own records."""
+
+from __future__ import annotations
+
+import bisect
+import itertools
+import re
+import shutil
+import subprocess
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+
+import pytest
+from impctl.emulator.probe import SIGNALS
+from impctl.emulator.waves import Waves
+from impctl.host.supervisor import run_rig
+from impctl.reference import scenarios
+from vcd.reader import TokenKind, tokenize
+
+CLOCK_HZ, BITRATE = 2_000_000, 1_000_000
+
+
+# -- a VCD reader's view ---------------------------------------------------------------------
+@dataclass
+class Dump:
+    step_s: Fraction
+    vars: dict[str, str]  # "scope.name" -> id code
+    changes: dict[str, list[tuple[int, object]]]  # id code -> (time in steps, value)
+
+    def signal(self, name: str) -> list[tuple[int, object]]:
+        return self.changes[self.vars[name]]
+
+
+def read_vcd(path: Path) -> Dump:
+    unit = {"s": 0, "ms": -3, "us": -6, "ns": -9, "ps": -12, "fs": -15}
+    scopes: list[str] = []
+    names: dict[str, str] = {}
+    changes: dict[str, list[tuple[int, object]]] = {}
+    step = Fraction(1)
+    now = 0
+    with path.open("rb") as fh:
+        for tok in tokenize(fh):
+            if tok.kind is TokenKind.TIMESCALE:
+                step = Fraction(int(tok.timescale.magnitude)) * \
+                    Fraction(10) ** unit[tok.timescale.unit.value]
+            elif tok.kind is TokenKind.SCOPE:
+                scopes.append(tok.scope.ident)
+            elif tok.kind is TokenKind.UPSCOPE:
+                scopes.pop()
+            elif tok.kind is TokenKind.VAR:
+                names[".".join([*scopes, tok.var.reference])] = tok.var.id_code
+                changes.setdefault(tok.var.id_code, [])
+            elif tok.kind is TokenKind.CHANGE_TIME:
+                now = tok.time_change
+            elif tok.kind in (TokenKind.CHANGE_SCALAR, TokenKind.CHANGE_VECTOR,
+                              TokenKind.CHANGE_STRING):
+                changes[tok.data.id_code].append((now, tok.data.value))
+    return Dump(step, names, changes)
+
+
+# -- CAN 2.0A from the specification -----------------------------------------------------------
+@dataclass
+class Decoded:
+    sof_s: Fraction
+    end_s: Fraction  # after the 3-bit intermission
+    can_id: int
+    rtr: bool
+    dlc: int
+    data: bytes
+    crc_ok: bool
+    stuff_bits: int
+
+
+def crc15_spec(bits: list[int]) -> int:
+    """ISO 11898-1's CRC procedure: CRC_RG shifted left, XOR 0x4599 when NXTBIT ^ CRC_RG(14)."""
+    reg = 0
+    for nxt in bits:
+        crcnxt = nxt ^ (reg >> 14 & 1)
+        reg = reg << 1 & 0x7FFF
+        if crcnxt:
+            reg ^= 0x4599
+    return reg
+
+
+class _BitClock:
+    """Bit timing of a receiving node: hard synchronisation on SOF, resynchronisation on
+    every recessive-to-dominant edge, sampling in the middle of each bit."""
+
+    def __init__(self, edges: list[tuple[Fraction, int]], bit_s: Fraction) -> None:
+        self.edges = edges
+        self.times = [t for t, _ in edges]
+        self.falls = [t for t, v in edges if v == 0]
+        self.bit_s = bit_s
+        self.sync, self.n = Fraction(0), 0
+
+    def level_at(self, t: Fraction) -> int:
+        k = bisect.bisect_right(self.times, t)
+        return self.edges[k - 1][1] if k else 1
+
+    def hard_sync(self, t: Fraction) -> None:
+        self.sync, self.n = t, 0
+
+    def sample(self) -> int:
+        start = self.sync + self.n * self.bit_s
+        k = bisect.bisect_right(self.falls, start)
+        if k < len(self.falls) and self.falls[k] < start + self.bit_s / 2:
+            start = self.falls[k]  # resynchronise on this bit's leading edge
+            self.hard_sync(start)
+        self.n += 1
+        return self.level_at(start + self.bit_s / 2)
+
+
+def _field_len(bits: list[int]) -> int:
+    """SOF, identifier 11, RTR, IDE, r0, DLC 4, the data, CRC 15: the stuffed part's length
+    (destuffed), once the DLC is known."""
+    if len(bits) < 19:
+        return 19
+    rtr, dlc = bits[12], _int(bits[15:19])
+    return 19 + (0 if rtr else 8 * min(dlc, 8)) + 15
+
+
+def _int(bits: list[int]) -> int:
+    return int("".join(map(str, bits)), 2)
+
+
+def decode_can(edges: list[tuple[Fraction, int]], bit_s: Fraction) -> list[Decoded]:
+    """Frames on a line given as (time in s, level) changes, idle recessive; destuffing (a
+    sixth equal bit is a stuff error) from SOF to the end of the CRC sequence; form checks of
+    the delimiters, the ACK slot and EOF."""
+    clock = _BitClock(sorted(edges), bit_s)
+    frames: list[Decoded] = []
+    i = 0
+    while i < len(clock.falls):
+        sof = clock.falls[i]
+        clock.hard_sync(sof)
+        bits: list[int] = []  # destuffed, SOF..CRC
+        run_bit, run_len, stuffed = -1, 0, 0
+        while len(bits) < _field_len(bits) or run_len == 5:
+            b = clock.sample()
+            if run_len == 5:  # after five equal bits (even the CRC's last): a stuff bit
+                assert b != run_bit, f"stuff error at {float(sof):.6f} s"
+                stuffed += 1
+                run_bit, run_len = b, 1
+                continue
+            bits.append(b)
+            run_len = run_len + 1 if b == run_bit else 1
+            run_bit = b
+        tail = [clock.sample() for _ in range(10)]  # CRC delimiter, ACK, ACK delimiter, EOF
+        assert bits[0] == 0 and bits[13] == 0, "SOF dominant, IDE dominant (standard frame)"
+        assert tail == [1, 0, 1] + [1] * 7, f"form error in the tail at {float(sof):.6f} s"
+        rtr = bool(bits[12])
+        dlc = _int(bits[15:19])
+        nbytes = 0 if rtr else min(dlc, 8)
+        data = bytes(_int(bits[19 + 8 * k:27 + 8 * k]) for k in range(nbytes))
+        body, crc = bits[:19 + 8 * nbytes], bits[19 + 8 * nbytes:]
+        end = sof + (len(bits) + stuffed + 10 + 3) * bit_s  # + intermission
+        frames.append(Decoded(sof, end, _int(bits[1:12]), rtr, dlc, data,
+                              crc15_spec(body) == _int(crc), stuffed))
+        while i < len(clock.falls) and clock.falls[i] < end:
+            i += 1
+    return frames
+
+
+# -- the tests -------------------------------------------------------------------------------
+def _run(name: str, duration_s: float, tmp: Path, boards: bool, t_to_s: float | None = None):
+    box: dict[str, Waves] = {}
+    t_to = None if t_to_s is None else round(t_to_s * CLOCK_HZ)
+    run = run_rig(scenarios.SCENARIOS[name](), duration_s=duration_s,
+                  on_rig=lambda rig: box.setdefault("w", Waves(rig, 0, t_to, boards=boards)))
+    w = box["w"]
+    if t_to is None:
+        w.stop()
+    path = w.write_vcd(tmp / f"{name}.vcd")
+    return run, read_vcd(path), path
+
+
+@pytest.mark.parametrize("name", sorted(scenarios.SCENARIOS))
+def test_can_line_decodes_to_the_bus_log(name: str, tmp_path: Path) -> None:
+    """Every frame the bus carried in the scenario's first 0.5 s (boot included) is on the
+    VCD's line: identifier, DLC, data, a valid CRC, and its end exactly where the bus model
+    freed the bus."""
+    run, dump, _ = _run(name, 0.5, tmp_path, boards=False)
+    step = dump.step_s
+    edges = [(t * step, int(v)) for t, v in dump.signal("bus.can_rx")]
+    got = decode_can(edges, Fraction(1, BITRATE))
+    want = sorted(run.rig.bus.frames, key=lambda e: e[0])
+    assert len(got) == len(want) > 100
+    for d, (end, _, msg) in zip(got, want, strict=True):
+        assert (d.can_id, d.rtr, d.data) == (msg.arbitration_id, msg.is_remote_frame,
+                                             bytes(msg.data))
+        assert d.dlc == msg.dlc
+        assert d.crc_ok
+        assert d.end_s == Fraction(end, CLOCK_HZ)
+    assert any(d.stuff_bits for d in got)
+
+
+def test_probes_follow_the_boards(tmp_path: Path) -> None:
+    """figure3's first 0.3 s with every probe: each board's DAC changes and tick-done strobes
+    are in the file at the T-states the board recorded, its busy line goes low, and the
+    routine signal names the law, the waits, the handlers and the halt."""
+    t_to = round(0.3 * CLOCK_HZ)
+    run, dump, path = _run("figure3", 0.4, tmp_path, boards=True, t_to_s=0.3)
+    moved = 0
+    per_t = Fraction(1, CLOCK_HZ) / dump.step_s
+    for node, board in run.rig.boards.items():
+        scope = f"axis{node}"
+        assert {f"{scope}.{s}" for s in SIGNALS} <= set(dump.vars)
+        dac = [(t, int(v)) for t, v in dump.signal(f"{scope}.dac")]
+        want, last = [], dac[0][1]
+        for t, v in board.dac_history:
+            if t <= t_to and v != last:
+                want.append((t * per_t, v))
+                last = v
+        assert dac[1:] == want
+        moved += len(want)
+        done = [t for t, v in dump.signal(f"{scope}.tick_done") if int(v) == 1]
+        ticks = [r for r in board.ticks if r.done_t is not None and r.done_t <= t_to]
+        assert len(done) == len(ticks) >= 4
+        # busy low = halted: the halted T-states of each complete tick period
+        busy = dump.signal(f"{scope}.busy")
+        low = sum(b[0] - a[0] for a, b in itertools.pairwise(busy) if int(a[1]) == 0)
+        assert low > 0
+        routines = {v for _, v in dump.signal(f"{scope}.routine")}
+        assert {"tick", "law_x", "law_out", "mul16s", "isr_timer", "isr_can_rx",
+                "halt"} <= routines
+        assert "state_wait" in routines or "partial_wait" in routines
+    assert moved > 10
+    assert path.stat().st_size < 5_000_000
+
+
+def test_busy_line_matches_the_tick_records(tmp_path: Path) -> None:
+    """Between a tick's timer acknowledge and its tick-done write, the busy line is high for
+    exactly the busy T-states the board recorded for that tick."""
+    run, dump, _ = _run("figure3", 0.12, tmp_path, boards=True, t_to_s=0.1)
+    per_t = Fraction(1, CLOCK_HZ) / dump.step_s
+    board = run.rig.boards[2]
+    busy = [(Fraction(t) / per_t, int(v)) for t, v in dump.signal("axis2.busy")]
+    checked = 0
+    for rec in board.ticks:
+        if rec.done_t is None or rec.done_t > round(0.1 * CLOCK_HZ) or rec.overrun:
+            continue
+        a, b = rec.start_t, rec.done_t
+        high, level, at = 0, 1, a
+        for t, v in busy:
+            if t <= a:
+                level = v
+                continue
+            if t >= b:
+                break
+            high += (t - at) * level
+            level, at = v, t
+        high += (b - at) * level
+        assert high == rec.busy_t
+        checked += 1
+    assert checked >= 4
+
+
+@pytest.mark.skipif(shutil.which("sigrok-cli") is None,
+                    reason="sigrok-cli is not installed (Debian: apt-get install sigrok-cli)")
+def test_sigrok_decodes_the_can_line(tmp_path: Path) -> None:
+    """sigrok's own CAN decoder reads the line of figure3's first 0.1 s without a warning and
+    finds every frame."""
+    run, _, path = _run("figure3", 0.1, tmp_path, boards=False)
+    out = subprocess.run(
+        ["sigrok-cli", "-I", "vcd", "-i", str(path), "-P",
+         "can:can_rx=bus.can_rx:nominal_bitrate=1000000", "-A", "can=id:data:warnings"],
+        capture_output=True, text=True, check=True, timeout=300)
+    frames: list[tuple[int, bytes]] = []
+    for line in out.stdout.splitlines():
+        assert "arning" not in line, line
+        if m := re.search(r"Identifier: (\d+)", line):
+            frames.append((int(m.group(1)), b""))
+        elif m := re.search(r"Data byte \d+: 0x([0-9a-f]{2})", line):
+            frames[-1] = (frames[-1][0], frames[-1][1] + bytes.fromhex(m.group(1)))
+    want = [(m.arbitration_id, bytes(m.data))
+            for _, _, m in sorted(run.rig.bus.frames, key=lambda e: e[0])]
+    assert frames == want

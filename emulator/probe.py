@@ -5,9 +5,11 @@ Signals (:data:`SIGNALS`): ``busy`` (the CPU is not halted), one line per interr
 (``isr_timer``, ``isr_can_rx``, …: high from the acknowledge to the return), the watchdog kick,
 the DAC write strobe and the 12-bit value it transfers, the tick-done strobe, the safe-state
 flag (the firmware's ``safe`` byte, non-zero = safe; sampled at every routine boundary and
-I/O, so it changes within a routine of the store), and ``routine``: the innermost routine the
+I/O, so it changes within a routine of the store), ``routine``: the innermost routine the
 CPU is in (from the profiler's symbol table), ``main`` between routines, ``halt`` while halted,
-or the busy-wait phase of ``tick`` (:data:`impctl.firmware.build.WAIT_PHASES`).
+or the busy-wait phase of ``tick`` (:data:`impctl.firmware.build.WAIT_PHASES`); and ``step``:
+the step of the outermost routine the CPU is in (the routine it called, such as ``law_x`` in
+``tick``, interrupt handlers aside; its own code or wait phase otherwise).
 
 Strobes last one I/O write cycle (:data:`STROBE_T`). A probe attached while the CPU is inside
 routines knows only those it sees entered.
@@ -29,7 +31,7 @@ ISR_SIGNALS = {"isr_timer": hw.VECTORS["VEC_TIMER"], "isr_can_rx": hw.VECTORS["V
 """Interrupt-handler lines, by the handler's name in the firmware."""
 SIGNALS: dict[str, int | str] = {
     "busy": 1, **dict.fromkeys(ISR_SIGNALS, 1), "wdt_kick": 1, "dac_strobe": 1, "dac": 12,
-    "tick_done": 1, "safe": 1, "routine": "string",
+    "tick_done": 1, "safe": 1, "routine": "string", "step": "string",
 }
 """Each signal's width in bits, or ``"string"``."""
 _STROBES = {hw.PORTS["PORT_WDT"]: "wdt_kick", hw.PORTS["PORT_DAC_HI"]: "dac_strobe",
@@ -91,6 +93,16 @@ class BoardProbe:
         else:
             routine = "halt" if self._halted else "main"
         self._set("routine", t, routine)
+        steps = [n for n in stack if not n.startswith("isr_")]
+        if len(steps) > 1:
+            step = steps[1]
+        elif steps and self._phase is not None and self._phase[1] == 1:
+            step = self._phase[0]
+        elif steps:
+            step = steps[0]
+        else:
+            step = stack[-1] if stack else routine
+        self._set("step", t, step)
         for name in ISR_SIGNALS:
             self._set(name, t, int(name in stack))
         if self._safe_addr is not None:

@@ -77,6 +77,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from .faults import FAULTS, format_fault, run_fault
 
+    if getattr(args, "vcd", None) and (args.engine != "rig" or args.scenario == "compare"
+                                       or args.scenario in FAULTS):
+        raise UsageError("--vcd records the rig of a scenario run (figure3, contact, free; "
+                         "--engine rig)")
+    if getattr(args, "vcd_to", None) is not None and args.vcd_to <= args.vcd_from:
+        raise UsageError(f"--vcd-to {args.vcd_to} must be after --vcd-from {args.vcd_from}")
     if args.scenario == "compare":
         report = experiments.compare(args)
         text = experiments.format_compare
@@ -156,7 +162,11 @@ def cmd_accuracy(args: argparse.Namespace) -> int:
 def cmd_cycles(args: argparse.Namespace) -> int:
     from impctl.host import fixedpoint
 
-    r = fixedpoint.cycles(args.rate, args.ticks, core=args.core)
+    recorded: dict | None = {} if (args.timeline or args.vcd) else None
+    r = fixedpoint.cycles(args.rate, args.ticks, core=args.core, recorded=recorded)
+    if recorded:
+        r["files"] = fixedpoint.write_recorded(recorded, r, timeline=args.timeline,
+                                               vcd=args.vcd)
     print(json.dumps(r, indent=2) if args.json else fixedpoint.format_cycles(r))
     return 0
 
@@ -367,6 +377,11 @@ def build_parser() -> argparse.ArgumentParser:
     cy.add_argument("--ticks", type=positive(int, "--ticks", 1, 100_000), default=50)
     cy.add_argument("--core", choices=CORES, default="z80")
     cy.add_argument("--json", action="store_true")
+    cy.add_argument("--timeline", default=None, metavar="FILE.png",
+                    help="draw the worst tick and the worst tick with a command arriving")
+    cy.add_argument("--vcd", default=None, metavar="FILE.vcd",
+                    help="waveforms of the worst workload's measured ticks (worst+command "
+                         "beside it, as FILE-command.vcd)")
     cy.set_defaults(func=cmd_cycles)
 
     be = sub.add_parser("bench", help="real-time factor of the lockstep rig on each core")
@@ -449,7 +464,16 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--channel", default=None,
                    help="channel of --interface (default: impctl, vcan0, 239.74.163.2)")
     r.add_argument("--out", default=None,
-                   help="folder for trajectory.csv, bus.log, cycles.json, report.json, plots")
+                   help="folder for trajectory.csv, bus.log, cycles.json, report.json, plots "
+                        "and timeline.png")
+    r.add_argument("--vcd", default=None, metavar="FILE.vcd",
+                   help="waveforms of the rig: the CAN line bit by bit, each board's CPU, "
+                        "interrupts, DAC and watchdog, the routine it is in")
+    r.add_argument("--vcd-from", type=within(float, "--vcd-from", 0, 600), default=0.0,
+                   metavar="S", help="start of the waveform window, s from power-on")
+    r.add_argument("--vcd-to", type=positive(float, "--vcd-to", 0, 600), default=None,
+                   metavar="S", help="end of the waveform window, s from power-on "
+                                     "(default: the end of the run)")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_run)
     return p

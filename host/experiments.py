@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import sys
 from pathlib import Path
@@ -29,17 +30,28 @@ def run(args: argparse.Namespace) -> dict:
 
         mirror = open_bus(args.interface, args.channel) if args.interface else None
         rec = Recorder(out) if out is not None else None
+        vcd = getattr(args, "vcd", None)
+        scope: dict = {}
+        on_rig = None
+        if vcd or out is not None:
+            on_rig = functools.partial(_record, scope, getattr(args, "vcd_from", 0.0),
+                                       getattr(args, "vcd_to", None))
         try:
             with stop_on_signals() as sig:
                 r = run_rig(sc, rate_hz=int(args.rate), duration_s=args.duration,
                             mirror=mirror, progress=progress_bar(f"impctl run {sc.name}"),
                             on_period=rec.period if rec else None,
-                            stop=lambda: sig["signal"] is not None)
+                            stop=lambda: sig["signal"] is not None, on_rig=on_rig)
         finally:
             if mirror is not None:
                 mirror.shutdown()
             if rec is not None:
                 rec.close()
+        waves = scope.get("waves")
+        if waves is not None:
+            waves.stop()
+            if vcd:
+                extra["vcd"] = str(waves.write_vcd(Path(vcd)))
         interrupted = sig["signal"]
         traj, rig = r.traj, r.rig
         # The twin sees what the boards see: encoder differences for rates, each axis's new
@@ -67,6 +79,7 @@ def run(args: argparse.Namespace) -> dict:
             "twin_latency": {"min": float(latency.min()), "max": float(latency.max())},
             "cycles": rig_cycles(rig),
             "interrupted": interrupted,
+            **extra,
         }
     else:
         traj = closedloop.run_float(sc, rate_hz=args.rate, duration_s=args.duration)
@@ -91,8 +104,30 @@ def run(args: argparse.Namespace) -> dict:
         )
     report.update(extra)
     if out is not None:
-        report["files"] = write_outputs(out, sc, traj, rig, report)
+        report["files"] = write_outputs(out, sc, traj, rig, report, scope.get("waves"))
     return report
+
+
+def _record(scope: dict, from_s: float, to_s: float | None, rig) -> None:
+    """Put a waveform recorder on ``rig`` for the window ``from_s``..``to_s`` (s from
+    power-on), into ``scope["waves"]``."""
+    from impctl.emulator.waves import Waves
+
+    to_t = None if to_s is None else round(to_s * rig.clock_hz)
+    scope["waves"] = Waves(rig, round(from_s * rig.clock_hz), to_t)
+
+
+def longest_tick(waves, rig) -> tuple[int, int] | None:
+    """(timer edge, node) of the tick with the most busy T-states that the probes saw whole."""
+    lo = waves.t_from
+    hi = waves.t_to if waves.t_to is not None else rig.t
+    best = None
+    for node, board in rig.boards.items():
+        for t in board.ticks:
+            if t.busy_t is not None and lo <= t.edge_t and t.edge_t + rig.budget_t <= hi \
+                    and (best is None or t.busy_t > best[0]):
+                best = (t.busy_t, t.edge_t, node)
+    return None if best is None else (best[1], best[2])
 
 
 def compare(args: argparse.Namespace) -> dict:
@@ -177,10 +212,12 @@ def rig_cycles(rig) -> dict:
             "axes": axes}
 
 
-def write_outputs(out: Path, sc, traj: closedloop.Trajectory, rig, report: dict) -> list[str]:
-    """trajectory.csv, and for the rig bus.log (candump) and cycles.json; figure3.png for
-    the figure-3 scenario; report.json last."""
-    from . import figures
+def write_outputs(out: Path, sc, traj: closedloop.Trajectory, rig, report: dict,
+                  waves=None) -> list[str]:
+    """trajectory.csv, and for the rig bus.log (candump), cycles.json and timeline.png (the
+    longest tick the waveforms hold); figure3.png for the figure-3 scenario; report.json
+    last."""
+    from . import figures, timeline
 
     out.mkdir(parents=True, exist_ok=True)
     files = [out / "trajectory.csv"]
@@ -189,8 +226,17 @@ def write_outputs(out: Path, sc, traj: closedloop.Trajectory, rig, report: dict)
     else:
         (out / "cycles.json").write_text(json.dumps(report["cycles"], indent=2) + "\n")
         files += [out / "bus.log", out / "cycles.json"]
+        tick = longest_tick(waves, rig) if waves is not None else None
+        if tick is not None:
+            edge, node = tick
+            view = timeline.tick_view(
+                waves, edge, f"impctl run {sc.name}: the longest tick (axis {node}, "
+                f"edge at {edge / rig.clock_hz:.3f} s)")
+            files.append(timeline.plot([view], out / "timeline.png", rig.clock_hz))
     if sc.invader is not None:
         files.append(figures.figure3_plot(traj, sc, out / "figure3.png"))
+    if report.get("vcd"):
+        files.append(Path(report["vcd"]))
     files.append(out / "report.json")
     names = [str(f) for f in files]
     (out / "report.json").write_text(json.dumps({**report, "files": names}, indent=2) + "\n")
@@ -254,6 +300,6 @@ def format_report(r: dict) -> str:
         lines.append(f"  relative error     {r['force_error'] * 100:9.2f} %")
     if r.get("interrupted"):
         lines.append(f"  interrupted by {r['interrupted']} after {r['duration_s']:.2f} s")
-    for f in r.get("files", []):
+    for f in r.get("files", []) or ([r["vcd"]] if r.get("vcd") else []):
         lines.append(f"  wrote {f}")
     return "\n".join(lines)

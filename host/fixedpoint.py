@@ -356,3 +356,33 @@ def format_accuracy(r: dict) -> str:
         lines.append(f"  {a['axis']:4d} {a['max_err_lsb']:8.3f} {a['p99_err_lsb']:8.3f} "
                      f"{a['mean_err_lsb']:9.3f}   {a['max_err_nm']:.4f} {a['unit']}")
     return "\n".join(lines)
+
+
+def write_recorded(recorded: dict, report: dict, timeline: str | None = None,
+                   vcd: str | None = None) -> list[str]:
+    """What ``cycles(recorded=…)`` kept: the timeline of the worst tick and of the worst tick
+    with a command arriving (one picture), and each workload's measured ticks as VCD (worst
+    at ``vcd``, worst+command beside it as ``<stem>-command.vcd``)."""
+    from pathlib import Path
+
+    from . import timeline as tl
+
+    files = []
+    if timeline:
+        views = []
+        for wl in TIMELINES:
+            if wl in recorded:
+                waves, edge = recorded[wl]
+                what = {"worst": "the worst tick",
+                        "worst+command": "the worst tick with a command frame arriving"}[wl]
+                views.append(tl.tick_view(waves, edge, f"impctl cycles --rate "
+                                          f"{report['rate_hz']}: {what} ({wl})"))
+        files.append(str(tl.plot(views, Path(timeline), report["clock_hz"])))
+    if vcd:
+        path = Path(vcd)
+        for wl in TIMELINES:
+            if wl in recorded:
+                target = path if wl == "worst" else path.with_name(
+                    f"{path.stem}-command{path.suffix}")
+                files.append(str(recorded[wl][0].write_vcd(target)))
+    return files

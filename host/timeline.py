@@ -58,28 +58,36 @@ class TickView:
     title: str
     budget_t: int
     spans: dict[int, list[Span]]
+    steps: dict[int, list[Span]]
+    """Per axis the steps of the outermost routine (``tick``'s calls: law_x, law_part, …)."""
     done: dict[int, int | None]
     frames: list[tuple[int, int, str, int]]
 
 
 def tick_view(waves: Waves, edge_t: int, title: str) -> TickView:
-    """The period of ``waves`` that starts at the timer edge ``edge_t``."""
-    end = edge_t + waves.budget_t
+    """The period of ``waves`` that starts at the timer edge ``edge_t`` (the boards' timer
+    period: longer than the budget where a report stretched it to measure a long tick)."""
+    end = edge_t + max(waves.budget_t, getattr(waves.rig, "period_t", 0))
     spans: dict[int, list[Span]] = {}
+    steps: dict[int, list[Span]] = {}
     done: dict[int, int | None] = {}
-    for node, probe in sorted(waves.probes.items()):
-        ch = probe.changes["routine"]
+
+    def cut(ch: list) -> list[Span]:
         out: list[Span] = []
         for (t0, name), (t1, _) in zip(ch, [*ch[1:], (end, "")], strict=True):
             a, b = max(t0, edge_t), min(t1, end)
             if a < b:
                 out.append(Span(a - edge_t, b - edge_t, str(name)))
-        spans[node] = out
+        return out
+
+    for node, probe in sorted(waves.probes.items()):
+        spans[node] = cut(probe.changes["routine"])
+        steps[node] = cut(probe.changes["step"])
         strobes = [t for t, v in probe.changes["tick_done"] if v == 1 and edge_t <= t < end]
         done[node] = strobes[0] - edge_t if strobes else None
     frames = [(f.start_t - edge_t, f.end_t - edge_t, frame_label(f.msg), f.sender)
               for f in waves.frames if f.end_t > edge_t and f.start_t < end]
-    return TickView(title, waves.budget_t, spans, done, frames)
+    return TickView(title, waves.budget_t, spans, steps, done, frames)
 
 
 def plot(views: list[TickView], path: Path, clock_hz: int) -> Path:
@@ -98,16 +106,18 @@ def plot(views: list[TickView], path: Path, clock_hz: int) -> Path:
             for kind, colour in KINDS.items():
                 bars = [(s.t0, s.t1 - s.t0) for s in v.spans[node] if kind_of(s.routine) == kind]
                 ax.broken_barh(bars, (y - 0.35, 0.7), facecolors=colour, linewidth=0)
-            top = {}  # label the longest stretches of the tick's own callees
-            for s in v.spans[node]:
-                if kind_of(s.routine) not in (None, "interrupt") and s.t1 - s.t0 > 900:
-                    top[s.routine] = max(top.get(s.routine, 0), s.t1 - s.t0)
-            for s in v.spans[node]:
-                if top.get(s.routine) == s.t1 - s.t0 and s.t1 - s.t0 > 900:
-                    ax.text((s.t0 + s.t1) / 2, y, s.routine, ha="center", va="center",
-                            fontsize=6.5, color="white", clip_on=True)
+            shade = 0
+            for s in v.steps[node]:  # the tick's steps: a labelled lane above the work
+                if s.routine in ("halt", "main"):
+                    continue
+                shade ^= 1
+                ax.broken_barh([(s.t0, s.t1 - s.t0)], (y + 0.38, 0.3),
+                               facecolors=("#e8e8e8", "#cfcfcf")[shade], linewidth=0)
+                if s.t1 - s.t0 > 0.022 * v.budget_t:
+                    ax.text((s.t0 + s.t1) / 2, y + 0.53, s.routine, ha="center",
+                            va="center", fontsize=6, clip_on=True)
             if v.done[node] is not None:
-                ax.plot([v.done[node]] * 2, [y - 0.45, y + 0.45], color="black", lw=1.5)
+                ax.plot([v.done[node]] * 2, [y - 0.45, y + 0.7], color="black", lw=1.5)
         for start, end, label, sender in v.frames:
             colour = "#333333" if sender == 0 else KINDS["bus"]
             ax.broken_barh([(start, end - start)], (-0.3, 0.6), facecolors=colour,
@@ -116,16 +126,17 @@ def plot(views: list[TickView], path: Path, clock_hz: int) -> Path:
                     fontsize=5.5, rotation=90, clip_on=True)
         ax.axvline(0, color="black", lw=0.8)
         ax.axvline(v.budget_t, color="#c44e52", lw=1.2, ls="--")
-        ax.text(v.budget_t, len(rows) + 0.55, f" budget {v.budget_t} T (next timer edge)",
+        ax.text(v.budget_t, len(rows) + 0.85, f" budget {v.budget_t} T (next timer edge)",
                 color="#c44e52", fontsize=8, va="center")
         worst = max((d for d in v.done.values() if d is not None), default=0)
         ax.set_title(f"{v.title}: last tick-done at {worst} T "
                      f"({100 * worst / v.budget_t:.1f} % of the period, "
-                     f"{1e6 * worst / clock_hz:.0f} µs)", fontsize=10, loc="left")
+                     f"{1e3 * worst / clock_hz:.2f} ms)", fontsize=10, loc="left")
         ax.set_yticks([len(rows) - i for i in range(len(rows))] + [0])
         ax.set_yticklabels([f"axis {n}" for n in rows] + ["CAN bus"])
-        ax.set_ylim(-1.9, len(rows) + 0.9)
-        ax.set_xlim(-0.01 * v.budget_t, 1.02 * v.budget_t)
+        ax.set_ylim(-1.9, len(rows) + 1.1)
+        right = max([v.budget_t, *(d for d in v.done.values() if d is not None)])
+        ax.set_xlim(-0.01 * right, 1.03 * right)
         ax.set_xlabel(f"T-states after the timer edge ({clock_hz / 1e6:g} MHz)")
         ax.grid(axis="x", alpha=0.3)
     handles = [Patch(color=c, label=k) for k, c in KINDS.items()]

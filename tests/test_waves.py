@@ -17,6 +17,8 @@ from pathlib import Path
 import pytest
 from impctl.emulator.probe import SIGNALS
 from impctl.emulator.waves import Waves
+from impctl.firmware import hardware as hw
+from impctl.firmware.timing import tstates
 from impctl.host.supervisor import run_rig
 from impctl.reference import scenarios
 from vcd.reader import TokenKind, tokenize
@@ -279,3 +281,63 @@ def test_sigrok_decodes_the_can_line(tmp_path: Path) -> None:
     want = [(m.arbitration_id, bytes(m.data))
             for _, _, m in sorted(run.rig.bus.frames, key=lambda e: e[0])]
     assert frames == want
+
+
+def test_cycles_timeline_and_vcd(tmp_path: Path, capsys) -> None:
+    """``impctl cycles --timeline --vcd``: the picture, both workloads' VCD files, and a tick
+    view whose spans tile the period, with its non-halted time exactly each board's busy
+    T-states of that tick."""
+    import json
+
+    from impctl.host import fixedpoint, timeline
+    from impctl.host.cli import main
+
+    png, vcd = tmp_path / "worst.png", tmp_path / "worst.vcd"
+    assert main(["cycles", "--ticks", "3", "--timeline", str(png), "--vcd", str(vcd),
+                 "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["files"] == [str(png), str(vcd), str(tmp_path / "worst-command.vcd")]
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for f in r["files"][1:]:
+        dump = read_vcd(Path(f))
+        assert {f"axis{n}.{s}" for n in (1, 2, 3) for s in SIGNALS} <= set(dump.vars)
+
+    recorded: dict = {}
+    fixedpoint.cycles(r["rate_hz"], 3, recorded=recorded)
+    waves, edge = recorded["worst"]
+    view = timeline.tick_view(waves, edge, "worst")
+    for node, spans in view.spans.items():
+        assert spans[0].t0 == 0
+        assert all(a.t1 == b.t0 for a, b in itertools.pairwise(spans))
+        rec = next(t for t in waves.rig.boards[node].ticks if t.edge_t == edge)
+        worked = sum(min(s.t1, rec.done_t - edge) - s.t0 for s in spans
+                     if s.routine != "halt" and s.t0 < rec.done_t - edge)
+        assert worked == rec.busy_t
+        kinds = {timeline.kind_of(s.routine) for s in spans}
+        assert {"law", "multiply", "sin/cos", "interrupt", "bus"} <= kinds
+        # the strobe is dated at the start of the OUT that ends the tick; the record at its end
+        out_t = tstates(bytes([0xD3, hw.PORTS["PORT_TICK_DONE"]]))
+        assert (rec.done_t - edge - view.done[node],) == out_t
+    assert {f[3] for f in view.frames} == {0, 1, 2, 3}
+
+
+def test_run_writes_vcd_and_timeline(tmp_path: Path, capsys) -> None:
+    """``impctl run free --vcd F --vcd-to 0.1 --out D``: the file holds the window only, the
+    run's outputs list it and the timeline; bad windows and engines are usage errors."""
+    import json
+
+    from impctl.host.cli import main
+
+    vcd, out = tmp_path / "free.vcd", tmp_path / "out"
+    assert main(["run", "free", "--duration", "0.2", "--vcd", str(vcd), "--vcd-to", "0.1",
+                 "--out", str(out), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert str(vcd) in r["files"] and str(out / "timeline.png") in r["files"]
+    dump = read_vcd(vcd)
+    last = max(t for ch in dump.changes.values() for t, _ in ch)
+    assert last * dump.step_s <= Fraction(1, 10)
+    assert len(dump.signal("axis2.tick_done")) >= 4
+    assert main(["run", "free", "--vcd", str(vcd), "--vcd-from", "0.2", "--vcd-to", "0.1"]) == 2
+    assert "--vcd-to 0.1 must be after --vcd-from 0.2" in capsys.readouterr().err
+    assert main(["run", "compare", "--vcd", str(vcd)]) == 2
+    assert main(["run", "free", "--engine", "float", "--vcd", str(vcd)]) == 2

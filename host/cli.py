@@ -380,8 +380,9 @@ def build_parser() -> argparse.ArgumentParser:
     cy.add_argument("--timeline", default=None, metavar="FILE.png",
                     help="draw the worst tick and the worst tick with a command arriving")
     cy.add_argument("--vcd", default=None, metavar="FILE.vcd",
-                    help="waveforms of the worst workload's measured ticks (worst+command "
-                         "beside it, as FILE-command.vcd)")
+                    help="waveforms of the measured ticks: worst in FILE.vcd, the other "
+                         "workloads beside it (FILE-command.vcd, FILE-typical.vcd, "
+                         "FILE-idle.vcd)")
     cy.set_defaults(func=cmd_cycles)
 
     be = sub.add_parser("bench", help="real-time factor of the lockstep rig on each core")

@@ -235,7 +235,7 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     for wl in WORKLOADS:
         s = workload(wl, np.random.default_rng(seed))
         args = (ticks, core, clock_hz, budget // 2, cmd_offset,
-                recorded is not None and wl in TIMELINES)
+                recorded is not None and wl in REPORTED)
         at_rate = _run_workload(fw, wl, s, budget, *args)
         late += at_rate.pop("late_deliveries")
         rec = at_rate.pop("recorded", None)
@@ -362,7 +362,7 @@ def write_recorded(recorded: dict, report: dict, timeline: str | None = None,
                    vcd: str | None = None) -> list[str]:
     """What ``cycles(recorded=…)`` kept: the timeline of the worst tick and of the worst tick
     with a command arriving (one picture), and each workload's measured ticks as VCD (worst
-    at ``vcd``, worst+command beside it as ``<stem>-command.vcd``)."""
+    at ``vcd``, the others beside it as ``<stem>-command.vcd``, ``-typical``, ``-idle``)."""
     from pathlib import Path
 
     from . import timeline as tl
@@ -380,9 +380,9 @@ def write_recorded(recorded: dict, report: dict, timeline: str | None = None,
         files.append(str(tl.plot(views, Path(timeline), report["clock_hz"])))
     if vcd:
         path = Path(vcd)
-        for wl in TIMELINES:
+        for wl in REPORTED:
             if wl in recorded:
-                target = path if wl == "worst" else path.with_name(
-                    f"{path.stem}-command{path.suffix}")
+                tag = wl.removeprefix("worst").removeprefix("+")
+                target = path.with_name(f"{path.stem}-{tag}{path.suffix}") if tag else path
                 files.append(str(recorded[wl][0].write_vcd(target)))
     return files

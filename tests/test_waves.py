@@ -18,6 +18,7 @@ import pytest
 from impctl.emulator.probe import SIGNALS
 from impctl.emulator.waves import Waves
 from impctl.firmware import hardware as hw
+from impctl.firmware.build import DEFAULT_RATE_HZ
 from impctl.firmware.timing import tstates
 from impctl.host.supervisor import run_rig
 from impctl.reference import scenarios
@@ -200,6 +201,29 @@ def test_can_line_decodes_to_the_bus_log(name: str, tmp_path: Path) -> None:
     assert any(d.stuff_bits for d in got)
 
 
+@pytest.mark.parametrize("kind", ["corrupt", "flood"])
+def test_can_line_decodes_under_faults(kind: str, tmp_path: Path) -> None:
+    """The line of the fault scenarios' 0.3 s after the fault strikes (corrupted data, a
+    flood of frames back to back) decodes to the bus log too."""
+    from impctl.host import faults
+
+    box: dict[str, Waves] = {}
+    t_from = round(faults.FAULT_AT_S * CLOCK_HZ)
+    run = run_rig(faults.base_scenario(), duration_s=faults.FAULT_AT_S + 0.3,
+                  fault=faults.Injector(kind, DEFAULT_RATE_HZ, 0),
+                  on_rig=lambda rig: box.setdefault("w", Waves(rig, t_from, boards=False)))
+    box["w"].stop()
+    dump = read_vcd(box["w"].write_vcd(tmp_path / f"{kind}.vcd"))
+    edges = [(t * dump.step_s, int(v)) for t, v in dump.signal("bus.can_rx")]
+    got = decode_can(edges, Fraction(1, BITRATE))
+    want = sorted((e for e in run.rig.bus.frames if e[0] - 300 >= t_from), key=lambda e: e[0])
+    got = [d for d in got if d.end_s >= Fraction(want[0][0], CLOCK_HZ)]
+    assert len(got) == len(want) > 30
+    for d, (end, _, msg) in zip(got, want, strict=True):
+        assert (d.can_id, d.data, d.crc_ok) == (msg.arbitration_id, bytes(msg.data), True)
+        assert d.end_s == Fraction(end, CLOCK_HZ)
+
+
 def test_probes_follow_the_boards(tmp_path: Path) -> None:
     """figure3's first 0.3 s with every probe: each board's DAC changes and tick-done strobes
     are in the file at the T-states the board recorded, its busy line goes low, and the
@@ -296,7 +320,8 @@ def test_cycles_timeline_and_vcd(tmp_path: Path, capsys) -> None:
     assert main(["cycles", "--ticks", "3", "--timeline", str(png), "--vcd", str(vcd),
                  "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
-    assert r["files"] == [str(png), str(vcd), str(tmp_path / "worst-command.vcd")]
+    assert r["files"] == [str(png), str(vcd), *(str(tmp_path / f"worst-{tag}.vcd")
+                                                for tag in ("command", "typical", "idle"))]
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for f in r["files"][1:]:
         dump = read_vcd(Path(f))

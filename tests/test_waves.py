@@ -366,3 +366,21 @@ def test_run_writes_vcd_and_timeline(tmp_path: Path, capsys) -> None:
     assert "--vcd-to 0.1 must be after --vcd-from 0.2" in capsys.readouterr().err
     assert main(["run", "compare", "--vcd", str(vcd)]) == 2
     assert main(["run", "free", "--engine", "float", "--vcd", str(vcd)]) == 2
+
+
+@pytest.mark.skipif(shutil.which("vcd2fst") is None or shutil.which("fst2vcd") is None,
+                    reason="GTKWave's vcd2fst/fst2vcd are not installed (Debian: gtkwave)")
+def test_gtkwave_reads_the_file(tmp_path: Path) -> None:
+    """GTKWave's own reader converts figure3's first 0.1 s (every signal) to its FST format
+    and back without losing a change of the CAN line, a DAC value or a routine name."""
+    _, dump, path = _run("figure3", 0.2, tmp_path, boards=True, t_to_s=0.1)
+    fst, back = tmp_path / "f3.fst", tmp_path / "back.vcd"
+    subprocess.run(["vcd2fst", str(path), str(fst)], check=True, capture_output=True,
+                   timeout=120)
+    with back.open("w") as fh:
+        subprocess.run(["fst2vcd", str(fst)], check=True, stdout=fh, timeout=120)
+    again = read_vcd(back)
+    for name in ("bus.can_rx", "axis2.dac", "axis2.routine", "axis3.busy"):
+        a = [(t, str(v)) for t, v in dump.signal(name)]
+        b = [(t, str(v)) for t, v in again.signal(name)]
+        assert a == b and len(a) >= 3, name

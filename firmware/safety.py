@@ -37,12 +37,14 @@ shared: partials of two sets must never mix)."""
 def activation(last: dict[int, int] | None,
                commits: dict[int, int]) -> tuple[int, dict[int, int] | None]:
     """The supervisor's rule for HEARTBEAT STATE: HB_ACTIVATE once every axis's commit count
-    has moved since the last activation (``last``; None: nothing heard yet, the present counts
-    become the reference). Returns the STATE byte and the reference to keep."""
+    has moved since the last activation (``last``; None: none yet, and the axes booted with
+    none committed, so the reference is zero: at a slow rate the first status heard may
+    already count the first set). Returns the STATE byte and the reference to keep. An
+    activation that finds no committed set waiting changes nothing."""
     if len(commits) < 3:
         return 0, last
     if not last:
-        return 0, dict(commits)
+        last = dict.fromkeys(commits, 0)
     if any(last.get(n) == c for n, c in commits.items()):
         return 0, last  # not every axis has a new set yet
     return HB_ACTIVATE, dict(commits)

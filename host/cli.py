@@ -171,6 +171,33 @@ def cmd_cycles(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_zwidth(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
+    from impctl.firmware import domain
+    from impctl.host import zwidth
+
+    ks = parse_floats(args.k, "--k") if args.k else zwidth.K_GRID
+    bs = parse_floats(args.b, "--b") if args.b else zwidth.B_GRID
+    if min(ks) < 0 or min(bs) < 0:
+        raise UsageError("--k and --b: stiffness and damping are ≥ 0")
+    if args.write_limits and args.engine != "rig":
+        raise UsageError("--write-limits derives the acceptance limits from the rig: "
+                         "use --engine rig")
+    r = zwidth.measure(args.rate, args.engine, ks, bs, core=args.core, workers=args.workers,
+                       progress=_progress("zwidth"))
+    trials = r.pop("trials")
+    r["files"] = [str(p) for p in zwidth.write(trials, Path(args.out))] if args.out else []
+    if args.write_limits:
+        cmd = f"impctl zwidth --rate {args.rate} --engine rig --write-limits"
+        table = zwidth.limits_table(r, domain.RENDER_MARGIN, cmd)
+        domain.RENDER_LIMITS_PATH.write_text(json.dumps(table, indent=1) + "\n")
+        r["files"].append(str(domain.RENDER_LIMITS_PATH))
+    r["trials"] = [asdict(t) for t in trials] if args.json else len(trials)
+    print(json.dumps(r, indent=2) if args.json else zwidth.format_report(r))
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from impctl.host import bench
 
@@ -384,6 +411,24 @@ def build_parser() -> argparse.ArgumentParser:
                          "workloads beside it (FILE-command.vcd, FILE-typical.vcd, "
                          "FILE-idle.vcd)")
     cy.set_defaults(func=cmd_cycles)
+
+    zw = sub.add_parser("zwidth", help="which (K, b) the rig holds at each rate: the Z-width")
+    zw.add_argument("--rate", type=positive(int, "--rate", 0, 300), default=100,
+                    help="measure 25, 50 and 100 Hz up to this rate, and this rate")
+    zw.add_argument("--engine", choices=["rig", "float"], default="rig",
+                    help="rig: the emulated boards and the float law; float: the float law "
+                         "alone (at each rate and in continuous time)")
+    zw.add_argument("--k", default=None, help="stiffness grid, N/m (comma-separated)")
+    zw.add_argument("--b", default=None, help="damping grid, N·s/m (comma-separated)")
+    zw.add_argument("--core", choices=CORES, default="z80")
+    zw.add_argument("--workers", type=positive(int, "--workers", 0, 256), default=None,
+                    help="processes (default: one per core)")
+    zw.add_argument("--out", default=None, help="folder for zwidth.png, grid.json, grid.csv")
+    zw.add_argument("--write-limits", action="store_true",
+                    help="derive the acceptance limits of every measured rate from the rig's "
+                         "largest held box (firmware/render_limits.json)")
+    zw.add_argument("--json", action="store_true")
+    zw.set_defaults(func=cmd_zwidth)
 
     be = sub.add_parser("bench", help="real-time factor of the lockstep rig on each core")
     be.add_argument("--rate", type=positive(int, "--rate", 0, 300), default=DEFAULT_RATE_HZ)

@@ -1,0 +1,348 @@
+"""``impctl zwidth``: which impedances (K, b) the controller holds, at a control rate, on the
+rig and in the float law — the Z-width of haptics (Colgate and Brown), here for the 2 MHz
+fixed-point law with its tick latency.
+
+A trial is a short closed-loop run with isotropic K and b (:func:`trial_scenario`): in free
+space, a step of the equilibrium by 20 mm on every axis; on the rigid wall, an approach from
+20 mm away with X0 20 mm inside the wall (the harder case: the wall is a stiff spring in series).
+It is **held** (:func:`held`) when, over its last :data:`SETTLE_WINDOW_S`, the end point's
+peak-to-peak motion stays below :data:`AMPLITUDE_M` (no limit cycle, no growth), it reached
+what it was commanded (free: within :data:`ARRIVE_M` of X0; wall: in contact throughout, pressing
+with K·δ within :data:`FORCE_TOL`; with K = 0 nothing is commanded but the damping), and on the
+rig no axis ended on its safe set or overran.
+
+Engines: ``rig`` (the three emulated boards, the bus and the plant; the trial's K and b are
+written into the set the boards hold after it was committed with the acceptance domain's
+stiffness, because outside that domain the firmware refuses them over the bus), ``float`` (the
+float law sampled at the rate, seeing encoder differences, each torque applied
+:data:`FLOAT_LATENCY` of a period late as the boards' compute takes), and ``continuous`` (the
+float law at :data:`CONTINUOUS_HZ` with no latency: the reference).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from impctl.firmware import formats
+from impctl.reference import closedloop
+from impctl.reference.command import ImpedanceCommand, isotropic
+from impctl.reference.plant import Wall
+from impctl.reference.scenarios import Scenario
+
+CASES = ("free", "wall")
+DURATION_S = 2.0
+SETTLE_WINDOW_S = 0.5
+AMPLITUDE_M = 0.5e-3
+"""Largest peak-to-peak motion of a held impedance over the settle window."""
+ARRIVE_M = 2e-3
+FORCE_TOL = 0.10
+FLOAT_LATENCY = 0.8
+"""Fraction of a period after the timer edge at which the float engine's new torque takes
+effect (the boards write their DACs at 0.75–0.85 of a 50 Hz period: ``impctl cycles``)."""
+CONTINUOUS_HZ = 2000
+K_GRID = (0.0, 100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 800.0, 1000.0, 1250.0, 1500.0)
+B_GRID = (0.0, 5.0, 10.0, 20.0, 30.0, 40.0, 60.0, 80.0, 100.0, 130.0)
+STEP_M = 0.02
+WALL_X = 0.80
+
+
+def trial_scenario(k: float, b: float, case: str) -> Scenario:
+    """The trial of isotropic stiffness ``k`` (N/m) and damping ``b`` (N·s/m)."""
+    if case == "free":
+        start = np.array([0.70, 0.0, 0.80])
+        x0, wall = start + STEP_M * np.array([1.0, 1.0, -1.0]), None
+    elif case == "wall":
+        wall = Wall(point=np.array([WALL_X, 0.0, 0.0]), normal=np.array([-1.0, 0.0, 0.0]))
+        start = np.array([WALL_X - STEP_M, 0.0, 0.70])
+        x0 = np.array([WALL_X + STEP_M, 0.0, 0.70])
+    else:
+        raise ValueError(f"case {case!r}: choose from {', '.join(CASES)}")
+    cmd = ImpedanceCommand(x0=x0, k=isotropic(k), b=isotropic(b), error_limit=0.1)
+    return Scenario(f"zwidth-{case}", start, cmd, duration_s=DURATION_S, wall=wall)
+
+
+@dataclass
+class Trial:
+    engine: str
+    rate_hz: float
+    case: str
+    k: float
+    b: float
+    p2p_m: float = math.nan
+    final_error_m: float = math.nan
+    force_error: float | None = None
+    safe: bool = False
+    overruns: int = 0
+    held: bool = False
+
+
+def held(t: Trial, sc: Scenario, traj: closedloop.Trajectory) -> Trial:
+    """Fill in ``t``'s measures from its trajectory and decide whether it was held."""
+    x = np.array(traj.x)
+    last = x[int(len(x) * (1 - SETTLE_WINDOW_S / DURATION_S)):]
+    t.p2p_m = float(np.max(last.max(axis=0) - last.min(axis=0)))
+    x0 = np.asarray(sc.command.x0, float)
+    t.final_error_m = float(np.linalg.norm(x[-1] - x0))
+    ok = t.p2p_m < AMPLITUDE_M and not t.safe and t.overruns == 0
+    if sc.wall is None:
+        ok = ok and (t.k == 0.0 or t.final_error_m < ARRIVE_M)
+    else:
+        force = np.array([np.linalg.norm(f) for f in traj.contact_force])
+        tail = force[-len(last):]
+        depth = np.array([sc.wall.penetration(v) for v in last])
+        want = t.k * (sc.wall.penetration(x0) - depth)
+        t.force_error = float(np.max(np.abs(tail - want)) / max(float(np.max(want)), 1e-9))
+        ok = ok and (t.k == 0.0 or (bool(np.all(tail > 0)) and t.force_error < FORCE_TOL))
+    t.held = bool(ok)
+    return t
+
+
+def run_trial(engine: str, rate_hz: float, case: str, k: float, b: float,
+              core: str = "z80") -> Trial:
+    """One trial on ``engine`` (``rig``, ``float`` or ``continuous``)."""
+    sc = trial_scenario(k, b, case)
+    t = Trial(engine, rate_hz, case, k, b)
+    if engine == "continuous":
+        traj = closedloop.run_float(sc, rate_hz=CONTINUOUS_HZ)
+    elif engine == "float":
+        traj = closedloop.run_float(sc, rate_hz=rate_hz, latency=FLOAT_LATENCY,
+                                    differenced_rates=True)
+    elif engine == "rig":
+        traj = _rig_trial(sc, t, int(rate_hz), core)
+    else:
+        raise ValueError(f"engine {engine!r}: choose rig, float or continuous")
+    return held(t, sc, traj)
+
+
+def _rig_trial(sc: Scenario, t: Trial, rate_hz: int, core: str) -> closedloop.Trajectory:
+    """The trial on the rig: the command goes over the bus with no stiffness and the smallest
+    accepted damping; at the start of the first period its set, in every board's RAM, gets the
+    trial's K and b (the same bytes on every board, so their shares still add up)."""
+    from dataclasses import replace
+
+    from impctl.firmware import domain
+    from impctl.firmware.golden import ParamSet
+
+    from .supervisor import run_rig
+
+    lim = domain.render_limits(rate_hz)
+    sent = replace(sc, command=replace(sc.command, k=isotropic(0.0), b=isotropic(lim.b_min)))
+    kq, bq = formats.to_q("k", t.k), formats.to_q("b", t.b)
+
+    def poke(rig, sup, k: int) -> None:
+        if k != 0:
+            return
+        addr = rig.fw.image.symbols["p_u"]
+        for board in rig.boards.values():
+            at = int.from_bytes(board.read_ram(addr, 2), "little")
+            p = ParamSet.from_bytes(board.read_ram(at, len(ParamSet().to_bytes())))
+            p.k_diag, p.k_off, p.b = (kq, kq, kq), (0, 0, 0), bq
+            board.core.write_block(at, p.to_bytes())
+
+    r = run_rig(sent, rate_hz=rate_hz, core=core, fault=poke)
+    sym = r.rig.fw.image.symbols
+    t.safe = any(b.read_ram(sym["safe"], 1)[0] for b in r.rig.boards.values())
+    t.overruns = sum(b.overruns for b in r.rig.boards.values())
+    return r.traj
+
+
+def _run(args: tuple) -> Trial:
+    return run_trial(*args)
+
+
+def grid(engines: tuple[str, ...], rates: tuple[float, ...], ks=K_GRID, bs=B_GRID,
+         cases=CASES, core: str = "z80", workers: int | None = None, progress=None) -> list[Trial]:
+    """Every trial of the grid, on every core (a process per worker)."""
+    jobs = [(e, float(r), c, k, b, core) for e in engines
+            for r in (rates if e != "continuous" else (CONTINUOUS_HZ,))
+            for c in cases for k in ks for b in bs]
+    workers = workers or os.cpu_count() or 1
+    out: list[Trial] = []
+    if workers == 1:
+        for i, j in enumerate(jobs):
+            out.append(_run(j))
+            if progress:
+                progress(i + 1, len(jobs))
+        return out
+    with ProcessPoolExecutor(workers) as pool:
+        for i, tr in enumerate(pool.map(_run, jobs, chunksize=4)):
+            out.append(tr)
+            if progress:
+                progress(i + 1, len(jobs))
+    return out
+
+
+@dataclass(frozen=True)
+class Region:
+    """The largest box of the grid held in every case: stiffness up to ``k_max`` with damping
+    from ``b_min`` to ``b_max``."""
+
+    k_max: float
+    b_min: float
+    b_max: float
+
+
+def largest_box(trials: list[Trial]) -> Region | None:
+    """Over the grid points of ``trials`` (one engine, one rate): the box [0, k_max] ×
+    [b_min, b_max] in which every point is held in every case, with the largest k_max (then the
+    widest damping range); None if not even K = 0 is held at some damping."""
+    ok: dict[tuple[float, float], bool] = {}
+    for t in trials:
+        key = (t.k, t.b)
+        ok[key] = ok.get(key, True) and t.held
+    ks = sorted({k for k, _ in ok})
+    bs = sorted({b for _, b in ok})
+    best: tuple | None = None
+    for i, lo in enumerate(bs):
+        for hi in bs[i:]:
+            band = [b for b in bs if lo <= b <= hi]
+            kmax = None
+            for k in ks:
+                if all(ok.get((k, b), False) for b in band):
+                    kmax = k
+                else:
+                    break
+            if kmax is None:
+                continue
+            score = (kmax, hi - lo)
+            if best is None or score > best[0]:
+                best = (score, Region(kmax, lo, hi))
+    return None if best is None else best[1]
+
+
+def summary(trials: list[Trial]) -> dict:
+    """Per engine and rate: the held points and the largest held box."""
+    out: dict = {}
+    for key in sorted({(t.engine, t.rate_hz) for t in trials}):
+        sub = [t for t in trials if (t.engine, t.rate_hz) == key]
+        box = largest_box(sub)
+        out[f"{key[0]}@{key[1]:g}"] = {
+            "engine": key[0], "rate_hz": key[1],
+            "held": sum(t.held for t in sub), "trials": len(sub),
+            "largest_box": None if box is None else asdict(box)}
+    return out
+
+
+def write(trials: list[Trial], out: Path) -> list[Path]:
+    """grid.json, grid.csv and zwidth.png into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [asdict(t) for t in trials]
+    (out / "grid.json").write_text(json.dumps({"trials": rows, "summary": summary(trials)},
+                                              indent=1) + "\n")
+    with (out / "grid.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return [out / "grid.json", out / "grid.csv", plot(trials, out / "zwidth.png")]
+
+
+def plot(trials: list[Trial], path: Path) -> Path:
+    """One panel per rate and case: the rig's held (filled) and not held (×) points over the
+    float law's held region at that rate (shaded) and the continuous law's (outlined)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rates = sorted({t.rate_hz for t in trials if t.engine != "continuous"})
+    fig, axes = plt.subplots(len(CASES), len(rates), figsize=(4.2 * len(rates), 7.2),
+                             squeeze=False, sharex=True, sharey=True)
+    for j, rate in enumerate(rates):
+        for i, case in enumerate(CASES):
+            ax = axes[i, j]
+            for engine, style in (("float", dict(s=260, marker="s", color="#c9dcef")),
+                                  ("continuous", dict(s=120, marker="s", facecolors="none",
+                                                      edgecolors="#7f7f7f"))):
+                pts = [t for t in trials if t.engine == engine and t.case == case and t.held
+                       and (engine == "continuous" or t.rate_hz == rate)]
+                ax.scatter([t.k for t in pts], [t.b for t in pts], zorder=1, **style)
+            rig = [t for t in trials if t.engine == "rig" and t.case == case
+                   and t.rate_hz == rate]
+            ax.scatter([t.k for t in rig if t.held], [t.b for t in rig if t.held], s=22,
+                       color="#2a7f3f", zorder=3)
+            ax.scatter([t.k for t in rig if not t.held], [t.b for t in rig if not t.held],
+                       s=22, marker="x", color="#c44e52", zorder=3)
+            box = largest_box(rig) if rig else None
+            if box is not None:
+                ax.add_patch(matplotlib.patches.Rectangle(
+                    (0, box.b_min), box.k_max, box.b_max - box.b_min, fill=False,
+                    edgecolor="#2a7f3f", lw=1.5, ls="--", zorder=2))
+            ax.set_title(f"{rate:g} Hz, {'free space' if case == 'free' else 'on the wall'}",
+                         fontsize=10)
+            if i == len(CASES) - 1:
+                ax.set_xlabel("stiffness K (N/m)")
+            if j == 0:
+                ax.set_ylabel("damping b (N·s/m)")
+            ax.grid(alpha=0.3)
+    handles = [plt.Line2D([], [], marker="o", ls="", color="#2a7f3f", label="rig: held"),
+               plt.Line2D([], [], marker="x", ls="", color="#c44e52", label="rig: not held"),
+               plt.Line2D([], [], marker="s", ls="", color="#c9dcef", ms=12,
+                          label="float law at the rate: held"),
+               plt.Line2D([], [], marker="s", ls="", mfc="none", mec="#7f7f7f", ms=9,
+                          label="float law, continuous time: held"),
+               plt.Line2D([], [], ls="--", color="#2a7f3f", label="rig: largest held box")]
+    fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8,
+               frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+STANDARD_RATES = (25, 50, 100)
+
+
+def rates_up_to(rate_hz: int) -> tuple[int, ...]:
+    """The rates ``impctl zwidth --rate R`` measures: the standard ones up to R, and R."""
+    return tuple(sorted({r for r in STANDARD_RATES if r <= rate_hz} | {int(rate_hz)}))
+
+
+def measure(rate_hz: int, engine: str = "rig", ks=K_GRID, bs=B_GRID, core: str = "z80",
+            workers: int | None = None, progress=None) -> dict:
+    """The Z-width at every rate up to ``rate_hz``: the float law at each rate and in
+    continuous time, and with ``engine="rig"`` the rig too. Returns the report (its
+    ``trials`` are :class:`Trial` objects)."""
+    engines = ("float", "continuous") + (("rig",) if engine == "rig" else ())
+    rates = rates_up_to(rate_hz)
+    trials = grid(engines, rates, ks, bs, core=core, workers=workers, progress=progress)
+    return {"rates_hz": list(rates), "engines": list(engines), "k_grid": list(ks),
+            "b_grid": list(bs), "criteria": {"settle_window_s": SETTLE_WINDOW_S,
+                                             "amplitude_m": AMPLITUDE_M, "arrive_m": ARRIVE_M,
+                                             "force_tol": FORCE_TOL,
+                                             "float_latency": FLOAT_LATENCY,
+                                             "continuous_hz": CONTINUOUS_HZ},
+            "summary": summary(trials), "trials": trials}
+
+
+def limits_table(report: dict, margin: float, command: str) -> dict:
+    """The rig's largest held boxes as the acceptance table ``firmware/render_limits.json``
+    (:func:`impctl.firmware.domain.render_limits`)."""
+    rates = {}
+    for entry in report["summary"].values():
+        if entry["engine"] == "rig" and entry["largest_box"] is not None:
+            rates[str(int(entry["rate_hz"]))] = entry["largest_box"]
+    if not rates:
+        raise ValueError("no rig rate held any box: nothing to derive limits from")
+    return {"margin": margin, "command": command, "rates": rates}
+
+
+def format_report(r: dict) -> str:
+    lines = [f"impctl zwidth: held impedances (K 0–{max(r['k_grid']):g} N/m × b "
+             f"0–{max(r['b_grid']):g} N·s/m, free space and on the wall)"]
+    for e in r["summary"].values():
+        box = e["largest_box"]
+        where = ("none held" if box is None else
+                 f"K ≤ {box['k_max']:g} N/m with b {box['b_min']:g}–{box['b_max']:g} N·s/m")
+        lines.append(f"  {e['engine']:>10s} {e['rate_hz']:6g} Hz: {e['held']:3d}/{e['trials']}"
+                     f" held; largest held box {where}")
+    for f in r.get("files", []):
+        lines.append(f"  wrote {f}")
+    return "\n".join(lines)

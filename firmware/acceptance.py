@@ -9,7 +9,8 @@ committed values.
 
 A record is taken into the set being written only if its DLC is 8, its counter is the pending
 set's, its CRC holds (checked in this order), and its values lie inside the limits fixed at
-build time (:data:`LIMITS`, from the operating domain; :func:`record_within_limits`). A COMMIT
+build time (:func:`limits` of the rate it is built for: the operating domain, and the stiffness
+and damping the rig held at that rate; :func:`record_within_limits`). A COMMIT
 makes the written set the committed one only if, besides, its SEQ is the last accepted one + 1,
 exactly the records it names arrived, none of the set's records was out of limits, every row of
 |K| sums to at most the stiffest K, and the CRC-8 of the whole written set equals its SET_CRC
@@ -29,6 +30,7 @@ from crccheck.crc import Crc8SaeJ1850
 from impctl.protocol.codec import ALIVE_MOD, crc8
 
 from . import domain
+from .build import DEFAULT_RATE_HZ
 from .golden import FLAG_GRAVITY, FLAG_OBS0, FLAG_OBS1, PARAM_RECORDS, s16
 from .safety import FLAG_ARM
 
@@ -47,66 +49,78 @@ def _hill_c() -> int:
     return math.ceil(worst)
 
 
-LIMITS = {
-    "K_ROW": round(domain.K_MAX * 16),  # Σ|k_ij| of a row, 2^-4 N/m
-    "B": round(domain.B_MAX * 128),
-    "ELIM": min(2047, round(domain.ELIM_MAX * 2**14)),
-    "F": round(domain.F_MAX * 128),
-    "IOTA_MIN": domain.hill_counts(domain.HILL_R[1], 0.0)[0],
-    "IOTA_MAX": domain.hill_counts(domain.HILL_R[0], 0.0)[0],
-    "GAIN": domain.hill_counts(domain.HILL_R[0], domain.HILL_PEAK_MAX)[1],
-    "HILL_C": _hill_c(),
-    "RL": 4095,
-    "TL": 2047,
-    "FLAGS": FLAG_GRAVITY | FLAG_OBS0 | FLAG_OBS1 | FLAG_ARM,
-}
+def limits(rate_hz: int = DEFAULT_RATE_HZ) -> dict[str, int]:
+    """The limits a firmware built for ``rate_hz`` holds commands to, in counts: the
+    arithmetic domain, and stiffness and damping inside the region the rig held at that rate
+    (:func:`impctl.firmware.domain.render_limits`)."""
+    render = domain.render_limits(rate_hz)
+    return {
+        "K_ROW": round(render.k_max * 16),  # Σ|k_ij| of a row, 2^-4 N/m
+        "B_MIN": math.ceil(render.b_min * 128),
+        "B": round(render.b_max * 128),
+        "ELIM": min(2047, round(domain.ELIM_MAX * 2**14)),
+        "F": round(domain.F_MAX * 128),
+        "IOTA_MIN": domain.hill_counts(domain.HILL_R[1], 0.0)[0],
+        "IOTA_MAX": domain.hill_counts(domain.HILL_R[0], 0.0)[0],
+        "GAIN": domain.hill_counts(domain.HILL_R[0], domain.HILL_PEAK_MAX)[1],
+        "HILL_C": _hill_c(),
+        "RL": 4095,
+        "TL": 2047,
+        "FLAGS": FLAG_GRAVITY | FLAG_OBS0 | FLAG_OBS1 | FLAG_ARM,
+    }
 
 
-# Per record: the (lo, hi) of each of its three s16 fields (None: any value).
-_F = (-LIMITS["F"], LIMITS["F"])
-_HILL = ((LIMITS["IOTA_MIN"], LIMITS["IOTA_MAX"]), (0, LIMITS["GAIN"]), None)
-RECORD_LIMITS: dict[str, tuple] = {
-    "X0": (None, None, None),
-    "K_DIAG": ((0, LIMITS["K_ROW"]),) * 3,
-    "K_OFF": ((-LIMITS["K_ROW"], LIMITS["K_ROW"]),) * 3,
-    "DAMP": ((0, LIMITS["B"]), (1, LIMITS["ELIM"]), (0, LIMITS["FLAGS"])),
-    "FORCE": (_F, _F, _F),
-    "OBS0_C": (None, None, None),
-    "OBS0_P": _HILL,
-    "OBS1_C": (None, None, None),
-    "OBS1_P": _HILL,
-    "LIMITS": ((0, LIMITS["RL"]), (0, LIMITS["TL"]), None),
-}
+def record_limits(lim: dict[str, int]) -> dict[str, tuple]:
+    """Per record: the (lo, hi) of each of its three s16 fields (None: any value)."""
+    f = (-lim["F"], lim["F"])
+    hill = ((lim["IOTA_MIN"], lim["IOTA_MAX"]), (0, lim["GAIN"]), None)
+    return {
+        "X0": (None, None, None),
+        "K_DIAG": ((0, lim["K_ROW"]),) * 3,
+        "K_OFF": ((-lim["K_ROW"], lim["K_ROW"]),) * 3,
+        "DAMP": ((lim["B_MIN"], lim["B"]), (1, lim["ELIM"]), (0, lim["FLAGS"])),
+        "FORCE": (f, f, f),
+        "OBS0_C": (None, None, None),
+        "OBS0_P": hill,
+        "OBS1_C": (None, None, None),
+        "OBS1_P": hill,
+        "LIMITS": ((0, lim["RL"]), (0, lim["TL"]), None),
+    }
+
+
+LIMITS = limits()
+"""The limits of the firmware built for the default rate."""
+RECORD_LIMITS = record_limits(LIMITS)
 
 
 def _fields(payload: bytes) -> list[int]:
     return [s16(int.from_bytes(payload[i:i + 2], "little")) for i in (0, 2, 4)]
 
 
-def record_within_limits(k: int, payload: bytes) -> bool:
+def record_within_limits(k: int, payload: bytes, lim: dict[str, int] = LIMITS) -> bool:
     """The firmware's check of record k's six payload bytes."""
     v = _fields(payload)
-    for val, lim in zip(v, RECORD_LIMITS[PARAM_RECORDS[k]], strict=True):
-        if lim is not None and not lim[0] <= val <= lim[1]:
+    for val, rng in zip(v, record_limits(lim)[PARAM_RECORDS[k]], strict=True):
+        if rng is not None and not rng[0] <= val <= rng[1]:
             return False
     if PARAM_RECORDS[k] in ("OBS0_P", "OBS1_P"):
         iota, gain = v[0], v[1]
-        return gain * gain <= LIMITS["HILL_C"] * iota  # peak force within the domain
+        return gain * gain <= lim["HILL_C"] * iota  # peak force within the domain
     return True
 
 
-def rows_within_limits(data: bytes) -> bool:
-    """Every row of |K| of a whole set (60 bytes) sums to at most LIMITS["K_ROW"]."""
+def rows_within_limits(data: bytes, lim: dict[str, int] = LIMITS) -> bool:
+    """Every row of |K| of a whole set (60 bytes) sums to at most lim["K_ROW"]."""
     k11, k22, k33 = _fields(data[6:12])
     k12, k13, k23 = _fields(data[12:18])
     rows = ((k11, k12, k13), (k12, k22, k23), (k13, k23, k33))
-    return all(sum(abs(k) for k in row) <= LIMITS["K_ROW"] for row in rows)
+    return all(sum(abs(k) for k in row) <= lim["K_ROW"] for row in rows)
 
 
-def within_limits(data: bytes) -> bool:
+def within_limits(data: bytes, lim: dict[str, int] = LIMITS) -> bool:
     """A whole parameter set (60 bytes) the axes would accept."""
-    return all(record_within_limits(k, data[6 * k:6 * k + 6]) for k in range(N_RECORDS)) \
-        and rows_within_limits(data)
+    return all(record_within_limits(k, data[6 * k:6 * k + 6], lim) for k in range(N_RECORDS)) \
+        and rows_within_limits(data, lim)
 
 
 @dataclass
@@ -122,6 +136,11 @@ class Acceptor:
     bad: bool = False
     commits: int = 0
     rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(REASONS, 0))
+    rate_hz: int = DEFAULT_RATE_HZ
+    """The rate of the firmware modelled: its stiffness and damping limits."""
+
+    def __post_init__(self) -> None:
+        self.lim = limits(self.rate_hz)
 
     def _reject(self, why: str) -> str:
         self.rejected[why] = min(255, self.rejected[why] + 1)
@@ -152,7 +171,7 @@ class Acceptor:
         why = self._e2e(can_id, data)
         if is_record:
             k = can_id - self.cmd_base
-            if why is None and not record_within_limits(k, data[:6]):
+            if why is None and not record_within_limits(k, data[:6], self.lim):
                 why = "limit"
                 self.bad = True
             if why is not None:
@@ -166,7 +185,7 @@ class Acceptor:
                 why = "seq"
             elif self.mask != int.from_bytes(data[2:4], "little"):
                 why = "incomplete"
-            elif self.bad or not rows_within_limits(bytes(self.written)):
+            elif self.bad or not rows_within_limits(bytes(self.written), self.lim):
                 why = "limit"
             elif data[4] != Crc8SaeJ1850.calc(bytes(self.written)):
                 why = "incomplete"  # not the set the supervisor meant

@@ -1661,7 +1661,7 @@ lim_koff:
         DB 0FFh
 lim_damp:
         DB 0
-        DW 0, LIM_B
+        DW LIM_B_MIN, LIM_B - LIM_B_MIN
         DB 2
         DW 1, LIM_ELIM - 1
         DB 4

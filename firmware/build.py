@@ -87,7 +87,7 @@ def build_source(source: Path, out_dir: Path | None = None, rate_hz: int = DEFAU
     name = name or Path(source).stem
     extra = golden.constants_for_include(golden.AxisConstants(rate_hz=int(rate_hz)))
     with tempfile.TemporaryDirectory() as tmp:
-        generate.write(Path(tmp), extra)
+        generate.write(Path(tmp), extra, int(rate_hz))
         image = Assembler(include_dirs=[Path(tmp)]).assemble_file(source)
         paths: dict[str, Path] = {}
         if out_dir is not None:

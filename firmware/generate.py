@@ -55,29 +55,31 @@ def param_constants() -> dict[str, int]:
             "FLAG_GRAVITY": FLAG_GRAVITY, "FLAG_OBS0": FLAG_OBS0, "FLAG_OBS1": FLAG_OBS1}
 
 
-def acceptance_constants() -> dict[str, int]:
-    """Command-acceptance limits (fixed at build time) and rejection-counter indices."""
+def acceptance_constants(rate_hz: int | None = None) -> dict[str, int]:
+    """Command-acceptance limits (fixed at build time, for the rate built for) and
+    rejection-counter indices."""
     from impctl.protocol.codec import ALIVE_MOD
 
-    from .acceptance import LIMITS, REASONS
+    from .acceptance import REASONS, limits
 
-    out = {f"LIM_{k}": v for k, v in LIMITS.items()}
+    out = {f"LIM_{k}": v for k, v in (limits() if rate_hz is None else limits(rate_hz)).items()}
     out.update({f"REJ_{r.upper()}": i for i, r in enumerate(REASONS)})
     out["N_REJ"] = len(REASONS)
     out["ALIVE_MOD"] = ALIVE_MOD
     return out
 
 
-def constants(extra: dict[str, int] | None = None) -> dict[str, int]:
+def constants(extra: dict[str, int] | None = None,
+              rate_hz: int | None = None) -> dict[str, int]:
     from . import safety
 
     return {**hardware.constants(), **message_constants(), **param_constants(),
-            **acceptance_constants(), **safety.constants(), **(extra or {})}
+            **acceptance_constants(rate_hz), **safety.constants(), **(extra or {})}
 
 
-def render(extra: dict[str, int] | None = None) -> str:
+def render(extra: dict[str, int] | None = None, rate_hz: int | None = None) -> str:
     lines = [HEADER]
-    for name, value in constants(extra).items():
+    for name, value in constants(extra, rate_hz).items():
         lines.append(f"{name:<28} EQU {value}\n")
     return "".join(lines)
 
@@ -192,10 +194,12 @@ def crc8_table(poly: int = 0x1D) -> list[int]:
     return out
 
 
-def write(out_dir: Path, extra: dict[str, int] | None = None) -> Path:
-    """Write impctl.inc (constants) and tables.inc (ROM tables) into ``out_dir``."""
+def write(out_dir: Path, extra: dict[str, int] | None = None,
+          rate_hz: int | None = None) -> Path:
+    """Write impctl.inc (constants, the acceptance limits of ``rate_hz``: default the default
+    rate's) and tables.inc (ROM tables) into ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "impctl.inc"
-    path.write_text(render(extra))
+    path.write_text(render(extra, rate_hz))
     (out_dir / "tables.inc").write_text(render_tables())
     return path

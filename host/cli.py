@@ -72,8 +72,21 @@ def cmd_figure(args: argparse.Namespace) -> int:
     return 0
 
 
+def stiffness_matrix(v: list[float]) -> np.ndarray:
+    """K from one value (isotropic), three (diagonal) or six (k11 k22 k33 k12 k13 k23)."""
+    if len(v) == 1:
+        return np.eye(3) * v[0]
+    if len(v) == 3:
+        return np.diag(v)
+    if len(v) == 6:
+        k11, k22, k33, k12, k13, k23 = v
+        return np.array([[k11, k12, k13], [k12, k22, k23], [k13, k23, k33]])
+    raise UsageError(f"--stiffness: one, three or six values, got {len(v)}")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from impctl.host import experiments
+    from impctl.reference.scenarios import SCENARIOS
 
     from .faults import FAULTS, format_fault, run_fault
 
@@ -83,6 +96,11 @@ def cmd_run(args: argparse.Namespace) -> int:
                          "--engine rig)")
     if getattr(args, "vcd_to", None) is not None and args.vcd_to <= args.vcd_from:
         raise UsageError(f"--vcd-to {args.vcd_to} must be after --vcd-from {args.vcd_from}")
+    if (args.stiffness is not None or args.damping is not None) and \
+            args.scenario not in SCENARIOS:
+        raise UsageError("--stiffness/--damping apply to figure3, contact and free")
+    if args.stiffness is not None:
+        args.stiffness = stiffness_matrix(parse_floats(args.stiffness, "--stiffness"))
     if args.scenario == "compare":
         report = experiments.compare(args)
         text = experiments.format_compare
@@ -90,7 +108,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         report = run_fault(args.scenario, rate_hz=args.rate, seed=args.seed)
         text = format_fault
     else:
-        report = experiments.run(args)
+        from impctl.protocol.codec import CommandError
+
+        try:
+            report = experiments.run(args)
+        except CommandError as e:
+            raise UsageError(str(e)) from None
         text = experiments.format_report
     if args.json:
         print(json.dumps(report, indent=2))
@@ -502,6 +525,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=positive(float, "--duration", 0, 600), default=None,
                    help="simulated seconds (default: the scenario's)")
     r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--stiffness", default=None, metavar="K",
+                   help="the scenario's stiffness instead, N/m: one value (isotropic), three "
+                        "(kx,ky,kz) or the six entries k11,k22,k33,k12,k13,k23 of a symmetric "
+                        "K; refused outside what the firmware accepts at the rate")
+    r.add_argument("--damping", type=within(float, "--damping", 0, 1000), default=None,
+                   metavar="B", help="the scenario's damping instead, N·s/m (isotropic: the "
+                                     "axes' Jacobian columns are orthogonal)")
     r.add_argument("--engine", choices=["rig", "float"], default="rig",
                    help="the rig (three emulated Z-80 axis boards on CAN, the float twin "
                         "beside it; default) or the float twin alone")

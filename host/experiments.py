@@ -21,7 +21,9 @@ def run(args: argparse.Namespace) -> dict:
     """Run ``args.scenario`` on the rig (three emulated axis boards, the CAN bus and the
     plant, with the float twin beside it) or on the float twin alone, summarise it, and write
     the run's files into ``args.out`` if given."""
-    sc = scenarios.SCENARIOS[args.scenario](seed=args.seed)
+    sc = with_impedance(scenarios.SCENARIOS[args.scenario](seed=args.seed),
+                        getattr(args, "stiffness", None), getattr(args, "damping", None),
+                        int(args.rate))
     out = Path(args.out) if args.out else None
     extra: dict = {}
     rig = None
@@ -128,6 +130,26 @@ def longest_tick(waves, rig) -> tuple[int, int] | None:
                     and (best is None or t.busy_t > best[0]):
                 best = (t.busy_t, t.edge_t, node)
     return None if best is None else (best[1], best[2])
+
+
+def with_impedance(sc: scenarios.Scenario, k: np.ndarray | None, b: float | None,
+                   rate_hz: int) -> scenarios.Scenario:
+    """``sc`` with stiffness ``k`` (3×3, N/m) and isotropic damping ``b`` (N·s/m) where given,
+    validated as the firmware built for ``rate_hz`` accepts commands (CommandError naming the
+    limit otherwise)."""
+    from dataclasses import replace
+
+    from impctl.protocol.codec import validate
+    from impctl.reference.command import isotropic
+
+    cmd = sc.command
+    if k is not None:
+        cmd = replace(cmd, k=np.asarray(k, float))
+    if b is not None:
+        cmd = replace(cmd, b=isotropic(b))
+    if cmd is not sc.command:
+        validate(cmd, rate_hz)
+    return replace(sc, command=cmd)
 
 
 def compare(args: argparse.Namespace) -> dict:

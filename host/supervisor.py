@@ -106,7 +106,7 @@ class Supervisor:
             self._hb += 1
         if not self.commands or cmd is None:
             return
-        params = params_from_command(cmd)
+        params = params_from_command(cmd, rate_hz=self.rig.rate_hz)
         self.sent.setdefault(_unarmed(params), cmd)
         for n, bits in self.safe.items():  # an axis that was armed and reports boot again
             if bits == 0:                   # has rebooted: its commit count starts afresh

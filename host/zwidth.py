@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from impctl.firmware import formats
+from impctl.firmware import domain, formats
 from impctl.reference import closedloop
 from impctl.reference.command import ImpedanceCommand, isotropic
 from impctl.reference.plant import Wall
@@ -81,6 +81,8 @@ class Trial:
     safe: bool = False
     overruns: int = 0
     held: bool = False
+    via_bus: bool | None = None
+    """Rig: the command went over the bus (inside the acceptance limits) or into RAM."""
 
 
 def held(t: Trial, sc: Scenario, traj: closedloop.Trajectory) -> Trial:
@@ -122,34 +124,40 @@ def run_trial(engine: str, rate_hz: float, case: str, k: float, b: float,
 
 
 def _rig_trial(sc: Scenario, t: Trial, rate_hz: int, core: str) -> closedloop.Trajectory:
-    """The trial on the rig: the command goes over the bus with no stiffness and the smallest
-    accepted damping; at the start of the first period its set, in every board's RAM, gets the
-    trial's K and b (the same bytes on every board, so their shares still add up)."""
+    """The trial on the rig. Inside what the firmware accepts the command goes over the bus as
+    any command does; outside it, it goes with no stiffness and the smallest accepted damping,
+    and at the start of the first period its set, in every board's RAM, gets the trial's K and
+    b (the same bytes on every board, so that their shares still add up)."""
     from dataclasses import replace
 
-    from impctl.firmware import domain
     from impctl.firmware.golden import ParamSet
+    from impctl.protocol.codec import CommandError, validate
 
     from .supervisor import run_rig
 
-    lim = domain.render_limits(rate_hz)
-    sent = replace(sc, command=replace(sc.command, k=isotropic(0.0), b=isotropic(lim.b_min)))
-    kq, bq = formats.to_q("k", t.k), formats.to_q("b", t.b)
+    try:
+        validate(sc.command, rate_hz)
+        poke = None
+    except CommandError:
+        lim = domain.render_limits(rate_hz)
+        sc = replace(sc, command=replace(sc.command, k=isotropic(0.0), b=isotropic(lim.b_min)))
+        kq, bq = formats.to_q("k", t.k), formats.to_q("b", t.b)
 
-    def poke(rig, sup, k: int) -> None:
-        if k != 0:
-            return
-        addr = rig.fw.image.symbols["p_u"]
-        for board in rig.boards.values():
-            at = int.from_bytes(board.read_ram(addr, 2), "little")
-            p = ParamSet.from_bytes(board.read_ram(at, len(ParamSet().to_bytes())))
-            p.k_diag, p.k_off, p.b = (kq, kq, kq), (0, 0, 0), bq
-            board.core.write_block(at, p.to_bytes())
+        def poke(rig, sup, k: int) -> None:
+            if k != 0:
+                return
+            addr = rig.fw.image.symbols["p_u"]
+            for board in rig.boards.values():
+                at = int.from_bytes(board.read_ram(addr, 2), "little")
+                p = ParamSet.from_bytes(board.read_ram(at, len(ParamSet().to_bytes())))
+                p.k_diag, p.k_off, p.b = (kq, kq, kq), (0, 0, 0), bq
+                board.core.write_block(at, p.to_bytes())
 
-    r = run_rig(sent, rate_hz=rate_hz, core=core, fault=poke)
+    r = run_rig(sc, rate_hz=rate_hz, core=core, fault=poke)
     sym = r.rig.fw.image.symbols
     t.safe = any(b.read_ram(sym["safe"], 1)[0] for b in r.rig.boards.values())
     t.overruns = sum(b.overruns for b in r.rig.boards.values())
+    t.via_bus = poke is None
     return r.traj
 
 

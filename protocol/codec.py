@@ -17,6 +17,7 @@ import can
 import numpy as np
 from crccheck.crc import Crc8SaeJ1850
 from impctl.firmware import domain, golden
+from impctl.firmware.build import DEFAULT_RATE_HZ
 from impctl.reference.command import ImpedanceCommand
 
 from . import dbc
@@ -53,18 +54,24 @@ def _isotropic(b: np.ndarray) -> float:
     return float(b[0, 0])
 
 
-def validate(cmd: ImpedanceCommand) -> None:
-    """Raise CommandError for any value the firmware's domain excludes."""
+def validate(cmd: ImpedanceCommand, rate_hz: int = DEFAULT_RATE_HZ) -> None:
+    """Raise CommandError for any value the firmware built for ``rate_hz`` refuses: the
+    arithmetic domain, and stiffness and damping inside the region the rig held at that rate
+    (``domain.render_limits``: ``impctl zwidth``)."""
+    lim = domain.render_limits(rate_hz)
+    held = f"what the rig holds at {rate_hz} Hz (impctl zwidth)"
     k = np.asarray(cmd.k, float)
     if k.shape != (3, 3) or np.any(np.abs(k - k.T) > 1e-9):
         raise CommandError("stiffness: K must be a symmetric 3×3 matrix")
     rows = np.sum(np.abs(k), axis=1)
-    if np.any(rows > domain.K_MAX + 1e-9) or np.any(np.diag(k) < 0):
-        raise CommandError(f"stiffness: each row of |K| must sum to ≤ {domain.K_MAX:g} N/m and "
-                           f"the diagonal be ≥ 0 (row sums {np.round(rows, 1).tolist()})")
+    if np.any(rows > lim.k_max + 1e-9) or np.any(np.diag(k) < 0):
+        raise CommandError(f"stiffness: each row of |K| must sum to ≤ {lim.k_max:g} N/m, "
+                           f"{held}, and the diagonal be ≥ 0 (row sums "
+                           f"{np.round(rows, 1).tolist()})")
     b = _isotropic(cmd.b)
-    if not 0.0 <= b <= domain.B_MAX:
-        raise CommandError(f"damping: b = {b:g} N·s/m is outside 0..{domain.B_MAX:g}")
+    if not lim.b_min <= b <= lim.b_max:
+        raise CommandError(f"damping: b = {b:g} N·s/m is outside {lim.b_min:g}..{lim.b_max:g}, "
+                           f"{held}")
     elim = cmd.error_limit if cmd.error_limit is not None else domain.ELIM_MAX
     if not 0.0 < elim <= domain.ELIM_MAX:
         raise CommandError(f"error limit: {elim:g} m is outside (0, {domain.ELIM_MAX:g}]")
@@ -90,9 +97,10 @@ def validate(cmd: ImpedanceCommand) -> None:
 
 
 def params_from_command(cmd: ImpedanceCommand, rate_limit: int = 4095,
-                        torque_limit: int = 2047) -> golden.ParamSet:
-    """The parameter set (counts) the axes will hold for this command."""
-    validate(cmd)
+                        torque_limit: int = 2047,
+                        rate_hz: int = DEFAULT_RATE_HZ) -> golden.ParamSet:
+    """The parameter set (counts) the axes built for ``rate_hz`` will hold for this command."""
+    validate(cmd, rate_hz)
     q14 = [max(-32768, min(32767, round(v * 2**14))) for v in cmd.x0]
     k = np.asarray(cmd.k, float)
     kq = [int(math.floor(abs(v) * 16) * math.copysign(1, v)) for v in
@@ -130,6 +138,8 @@ class Encoder:
 
     seq: int = 0
     sent: golden.ParamSet | None = None
+    rate_hz: int = DEFAULT_RATE_HZ
+    """The rate of the axes' firmware: the limits :meth:`command` validates against."""
 
     def _seal(self, can_id: int, payload6: bytes, alive: int) -> can.Message:
         body = payload6 + bytes([alive])
@@ -158,7 +168,7 @@ class Encoder:
         return out
 
     def command(self, cmd: ImpedanceCommand, **limits: int) -> list[can.Message]:
-        return self.frames(params_from_command(cmd, **limits))
+        return self.frames(params_from_command(cmd, **limits, rate_hz=self.rate_hz))
 
 
 def check(msg: can.Message) -> dict[str, float]:

@@ -6,17 +6,15 @@ A trial is a short closed-loop run with isotropic K and b (:func:`trial_scenario
 space, a step of the equilibrium by 20 mm on every axis; on the rigid wall, an approach from
 20 mm away with X0 20 mm inside the wall (the harder case: the wall is a stiff spring in series).
 It is **held** (:func:`held`) when, over its last :data:`SETTLE_WINDOW_S`, the end point's
-peak-to-peak motion stays below :data:`AMPLITUDE_M` (no limit cycle, no growth), it reached
-what it was commanded (free: within :data:`ARRIVE_M` of X0; wall: in contact throughout, pressing
-with K·δ within :data:`FORCE_TOL`; with K = 0 nothing is commanded but the damping), and on the
-rig no axis ended on its safe set or overran.
+oscillation stays below :data:`AMPLITUDE_M` peak to peak (no limit cycle, no growth), on the
+wall it stays in contact (no bouncing), and on the rig no axis ended on its safe set or overran.
 
-Engines: ``rig`` (the three emulated boards, the bus and the plant; the trial's K and b are
-written into the set the boards hold after it was committed with the acceptance domain's
-stiffness, because outside that domain the firmware refuses them over the bus), ``float`` (the
-float law sampled at the rate, seeing encoder differences, each torque applied
-:data:`FLOAT_LATENCY` of a period late as the boards' compute takes), and ``continuous`` (the
-float law at :data:`CONTINUOUS_HZ` with no latency: the reference).
+Engines: ``rig`` (the three emulated boards, the bus and the plant; outside what the firmware
+accepts, the trial's K and b are written into the set the boards hold, see :func:`_rig_trial`),
+``float`` (the float law sampled at the rate, seeing encoder differences, its torque applied at
+the sampling instant: what the rate alone costs) and ``continuous`` (the float law at
+:data:`CONTINUOUS_HZ`: the reference). The rig's gap to ``float`` is what the 2 MHz arithmetic
+and the boards' compute latency cost.
 """
 
 from __future__ import annotations
@@ -41,11 +39,6 @@ DURATION_S = 2.0
 SETTLE_WINDOW_S = 0.5
 AMPLITUDE_M = 0.5e-3
 """Largest peak-to-peak motion of a held impedance over the settle window."""
-ARRIVE_M = 2e-3
-FORCE_TOL = 0.10
-FLOAT_LATENCY = 0.8
-"""Fraction of a period after the timer edge at which the float engine's new torque takes
-effect (the boards write their DACs at 0.75–0.85 of a 50 Hz period: ``impctl cycles``)."""
 CONTINUOUS_HZ = 2000
 K_GRID = (0.0, 100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 800.0, 1000.0, 1250.0, 1500.0)
 B_GRID = (0.0, 5.0, 10.0, 20.0, 30.0, 40.0, 60.0, 80.0, 100.0, 130.0)
@@ -85,23 +78,39 @@ class Trial:
     """Rig: the command went over the bus (inside the acceptance limits) or into RAM."""
 
 
+def oscillation(x: np.ndarray) -> float:
+    """Peak-to-peak of the end point's motion about its straight-line trend (m, the largest
+    component): what a limit cycle or a growing oscillation leaves, and a slow approach or
+    drift does not."""
+    t = np.arange(len(x), dtype=float)
+    out = 0.0
+    for j in range(x.shape[1]):
+        fit = np.polyval(np.polyfit(t, x[:, j], 1), t)
+        resid = x[:, j] - fit
+        out = max(out, float(resid.max() - resid.min()))
+    return out
+
+
 def held(t: Trial, sc: Scenario, traj: closedloop.Trajectory) -> Trial:
-    """Fill in ``t``'s measures from its trajectory and decide whether it was held."""
+    """Fill in ``t``'s measures from its trajectory and decide whether it was held: settled
+    (:func:`oscillation` below :data:`AMPLITUDE_M` over the last :data:`SETTLE_WINDOW_S`), on
+    the wall in contact throughout that window (no bouncing; with K > 0), and on the rig no
+    axis on its safe set at the end and no overrun. How far from X0 it settled and how well it
+    presses are reported, not judged: a soft, heavily damped impedance is slow, not unstable."""
     x = np.array(traj.x)
     last = x[int(len(x) * (1 - SETTLE_WINDOW_S / DURATION_S)):]
-    t.p2p_m = float(np.max(last.max(axis=0) - last.min(axis=0)))
+    t.p2p_m = oscillation(last)
     x0 = np.asarray(sc.command.x0, float)
     t.final_error_m = float(np.linalg.norm(x[-1] - x0))
     ok = t.p2p_m < AMPLITUDE_M and not t.safe and t.overruns == 0
-    if sc.wall is None:
-        ok = ok and (t.k == 0.0 or t.final_error_m < ARRIVE_M)
-    else:
+    if sc.wall is not None:
         force = np.array([np.linalg.norm(f) for f in traj.contact_force])
         tail = force[-len(last):]
         depth = np.array([sc.wall.penetration(v) for v in last])
         want = t.k * (sc.wall.penetration(x0) - depth)
-        t.force_error = float(np.max(np.abs(tail - want)) / max(float(np.max(want)), 1e-9))
-        ok = ok and (t.k == 0.0 or (bool(np.all(tail > 0)) and t.force_error < FORCE_TOL))
+        t.force_error = float(np.max(np.abs(tail - want)) / max(float(np.max(want)), 1e-9)) \
+            if t.k > 0 else None
+        ok = ok and (t.k == 0.0 or bool(np.all(tail > 0)))
     t.held = bool(ok)
     return t
 
@@ -114,8 +123,7 @@ def run_trial(engine: str, rate_hz: float, case: str, k: float, b: float,
     if engine == "continuous":
         traj = closedloop.run_float(sc, rate_hz=CONTINUOUS_HZ)
     elif engine == "float":
-        traj = closedloop.run_float(sc, rate_hz=rate_hz, latency=FLOAT_LATENCY,
-                                    differenced_rates=True)
+        traj = closedloop.run_float(sc, rate_hz=rate_hz, differenced_rates=True)
     elif engine == "rig":
         traj = _rig_trial(sc, t, int(rate_hz), core)
     else:
@@ -323,9 +331,8 @@ def measure(rate_hz: int, engine: str = "rig", ks=K_GRID, bs=B_GRID, core: str =
     trials = grid(engines, rates, ks, bs, core=core, workers=workers, progress=progress)
     return {"rates_hz": list(rates), "engines": list(engines), "k_grid": list(ks),
             "b_grid": list(bs), "criteria": {"settle_window_s": SETTLE_WINDOW_S,
-                                             "amplitude_m": AMPLITUDE_M, "arrive_m": ARRIVE_M,
-                                             "force_tol": FORCE_TOL,
-                                             "float_latency": FLOAT_LATENCY,
+                                             "amplitude_m": AMPLITUDE_M,
+                                             "float_latency": 0.0,
                                              "continuous_hz": CONTINUOUS_HZ},
             "summary": summary(trials), "trials": trials}
 

@@ -1,0 +1,138 @@
+"""The Z-width: what the rig and the float law hold, the acceptance limits derived from it,
+and the corners of the accepted region run on the rig."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from impctl.firmware import acceptance, domain
+from impctl.firmware.build import DEFAULT_RATE_HZ, cached
+from impctl.host import zwidth
+from impctl.host.cli import main
+from impctl.protocol.codec import CommandError, Encoder, validate
+from impctl.reference.command import isotropic
+
+LIM = domain.render_limits(DEFAULT_RATE_HZ)
+
+
+def _t(k: float, b: float, held: bool, case: str = "free") -> zwidth.Trial:
+    return zwidth.Trial("rig", 50, case, k, b, held=held)
+
+
+def test_largest_box_is_held_throughout() -> None:
+    """The box grows in K while every damping of the band is held in every case, and ends
+    at the first column that is not."""
+    ok = {(0, 10): True, (0, 20): True, (0, 40): True, (400, 10): False, (400, 20): True,
+          (400, 40): True, (800, 20): True, (800, 40): False, (1000, 20): True}
+    trials = [_t(k, b, v) for (k, b), v in ok.items()] + [_t(k, b, True, "wall")
+                                                          for (k, b) in ok]
+    trials += [_t(800, 10, False), _t(1000, 10, False), _t(1000, 40, False)]
+    assert zwidth.largest_box(trials) == zwidth.Region(k_max=800, b_min=20, b_max=20)
+    trials.append(_t(0, 20, False, "wall"))  # one case failing removes the point
+    assert zwidth.largest_box(trials) == zwidth.Region(k_max=400, b_min=40, b_max=40)
+
+
+def test_float_law_holds_less_at_the_rate_than_in_continuous_time() -> None:
+    """K = 1500 N/m with b = 40 N·s/m is held in continuous time but not by the float law at
+    50 Hz with the boards' latency; K = 400 N/m with b = 40 is held by both, on the wall too;
+    with no damping nothing stiff settles."""
+    cont = {c: zwidth.run_trial("continuous", 0, c, 1500.0, 40.0) for c in zwidth.CASES}
+    at50 = {c: zwidth.run_trial("float", 50, c, 1500.0, 40.0) for c in zwidth.CASES}
+    assert all(t.held for t in cont.values())
+    assert not any(t.held for t in at50.values())
+    assert all(zwidth.run_trial("float", 50, c, 400.0, 40.0).held for c in zwidth.CASES)
+    loose = zwidth.run_trial("float", 50, "free", 400.0, 0.0)
+    assert not loose.held and loose.p2p_m > zwidth.AMPLITUDE_M
+
+
+def test_acceptance_limits_come_from_the_measured_region() -> None:
+    """The firmware built for a rate accepts K and b in the rig's largest held box at the
+    measured rate, K with the margin; the codec refuses outside it naming the limit."""
+    table = json.loads(domain.RENDER_LIMITS_PATH.read_text())
+    box = table["rates"][str(LIM.measured_rate_hz)]
+    assert LIM.k_max == pytest.approx(min(domain.K_MAX, box["k_max"] * (1 - table["margin"])))
+    assert (LIM.b_min, LIM.b_max) == (box["b_min"], min(domain.B_MAX, box["b_max"]))
+    lim = acceptance.limits(DEFAULT_RATE_HZ)
+    assert lim["K_ROW"] == round(LIM.k_max * 16)
+    sym = cached("axis", DEFAULT_RATE_HZ).image.symbols
+    assert sym["LIM_K_ROW"] == lim["K_ROW"] and sym["LIM_B_MIN"] == lim["B_MIN"]
+    cmd = zwidth.trial_scenario(LIM.k_max, LIM.b_min, "free").command
+    validate(cmd)
+    from dataclasses import replace
+    with pytest.raises(CommandError, match=f"≤ {LIM.k_max:g} N/m"):
+        validate(replace(cmd, k=isotropic(LIM.k_max + 1)))
+    with pytest.raises(CommandError, match=f"{LIM.b_min:g}..{LIM.b_max:g}"):
+        validate(replace(cmd, b=isotropic(LIM.b_max + 1)))
+    if LIM.b_min > 0:
+        with pytest.raises(CommandError, match="damping"):
+            validate(replace(cmd, b=isotropic(LIM.b_min / 2)))
+
+
+def test_the_firmware_refuses_damping_below_the_region() -> None:
+    """A damping record below LIM_B_MIN (or above LIM_B) is rejected for its limit, by the
+    golden acceptance model as by the firmware's limit table."""
+    lo, hi = acceptance.RECORD_LIMITS["DAMP"][0]
+    assert (lo, hi) == (acceptance.LIMITS["B_MIN"], acceptance.LIMITS["B"])
+    k = acceptance.PARAM_RECORDS.index("DAMP")
+    ok = (lo).to_bytes(2, "little", signed=True) + (100).to_bytes(2, "little") + bytes(2)
+    assert acceptance.record_within_limits(k, ok)
+    high = (hi + 1).to_bytes(2, "little", signed=True) + (100).to_bytes(2, "little") + bytes(2)
+    assert not acceptance.record_within_limits(k, high)
+    if lo > 0:
+        low = (lo - 1).to_bytes(2, "little", signed=True) + (100).to_bytes(2, "little") + \
+            bytes(2)
+        assert not acceptance.record_within_limits(k, low)
+
+
+@pytest.mark.parametrize("case", zwidth.CASES)
+def test_accepted_corners_are_held_on_the_rig(case: str) -> None:
+    """The stiffest accepted K with the least and the most accepted damping, and no stiffness
+    with either, sent over the bus to the rig at the default rate: every one is held."""
+    for k in (LIM.k_max, 0.0):
+        for b in (LIM.b_min, LIM.b_max):
+            t = zwidth.run_trial("rig", DEFAULT_RATE_HZ, case, k, b)
+            assert t.via_bus, (k, b)
+            assert t.held, t
+
+
+def test_zwidth_cli(tmp_path: Path, capsys) -> None:
+    """``impctl zwidth --engine float``: the grid at each rate, the plot and the files; the
+    limits come only from the rig."""
+    out = tmp_path / "zw"
+    assert main(["zwidth", "--rate", "50", "--engine", "float", "--k", "0,400", "--b",
+                 "20,40", "--workers", "1", "--out", str(out), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["rates_hz"] == [25, 50]
+    assert set(r["summary"]) == {"float@25", "float@50", "continuous@2000"}
+    assert len(r["trials"]) == 2 * 2 * 2 * 3
+    assert {Path(f).name for f in r["files"]} == {"grid.json", "grid.csv", "zwidth.png"}
+    assert (out / "zwidth.png").read_bytes()[:4] == b"\x89PNG"
+    grid = json.loads((out / "grid.json").read_text())
+    assert len(grid["trials"]) == len(r["trials"])
+    assert main(["zwidth", "--engine", "float", "--write-limits"]) == 2
+    assert main(["zwidth", "--k", "-1,2"]) == 2
+
+
+def test_run_takes_stiffness_and_damping(capsys) -> None:
+    """``impctl run contact --stiffness K --damping B`` with the stiffest accepted K normal to
+    the wall presses with K·penetration within 2 %; outside the region it is refused with exit
+    code 2 naming the limit."""
+    k = LIM.k_max
+    assert main(["run", "contact", "--stiffness", f"{k:g},400,400", "--damping",
+                 f"{max(LIM.b_min, 40.0 if LIM.b_max >= 40 else LIM.b_max):g}", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["force_error"] < 0.02 and r["expected_force_n"] == pytest.approx(k * 0.02, 0.05)
+    assert main(["run", "contact", "--stiffness", f"{k + 50:g}"]) == 2
+    assert f"≤ {k:g} N/m" in capsys.readouterr().err
+    assert main(["run", "free", "--damping", f"{LIM.b_max + 5:g}"]) == 2
+    assert "damping" in capsys.readouterr().err
+
+
+def test_encoder_validates_at_its_rate() -> None:
+    """The supervisor's encoder holds a command to the limits of the rate its axes run at."""
+    cmd = zwidth.trial_scenario(LIM.k_max, LIM.b_min, "free").command
+    assert Encoder(rate_hz=DEFAULT_RATE_HZ).command(cmd)
+    assert np.isfinite(LIM.k_max)

@@ -28,8 +28,10 @@ HILL_R = (0.06, 0.5)  # m
 
 
 RENDER_LIMITS_PATH = Path(__file__).with_name("render_limits.json")
-RENDER_MARGIN = 0.2
-"""The stiffness margin below the stiffest K the rig held throughout the damping band."""
+RENDER_MARGIN = 0.0
+"""The fraction of the held box's stiffness the firmware gives up. 0: the box's corners are
+grid points measured held, and the margin is the grid's step to the first stiffness not held
+throughout the band (``k_fail`` in the table)."""
 """The impedance region the rig held at each measured rate (``impctl zwidth --write-limits``)."""
 
 
@@ -47,6 +49,8 @@ class RenderLimits:
     measured_rate_hz: int
     margin: float
     source: str
+    k_fail: float | None = None
+    """The first stiffness of the measured grid not held throughout the damping band."""
 
 
 @cache
@@ -65,7 +69,23 @@ def render_limits(rate_hz: int = DEFAULT_RATE_HZ) -> RenderLimits:
     margin = float(table["margin"])
     return RenderLimits(int(rate_hz), min(K_MAX, box["k_max"] * (1 - margin)),
                         max(0.0, box["b_min"]), min(B_MAX, box["b_max"]), src, margin,
-                        table["command"])
+                        table["command"], box.get("k_fail"))
+
+
+def fit_to(p: golden.ParamSet, lim: RenderLimits) -> golden.ParamSet:
+    """``p`` with its stiffness scaled down, row sums and all, to at most ``lim.k_max`` and
+    its damping clamped into ``lim``'s band: a set the firmware built for that rate accepts
+    (what a sample of the arithmetic domain may exceed)."""
+    (k11, k22, k33), (k12, k13, k23) = p.k_diag, p.k_off
+    rows = (abs(k11) + abs(k12) + abs(k13), abs(k12) + abs(k22) + abs(k23),
+            abs(k13) + abs(k23) + abs(k33))
+    top = math.floor(lim.k_max * 16)
+    if max(rows) > top:
+        f = top / max(rows)
+        p.k_diag = tuple(int(v * f) for v in p.k_diag)
+        p.k_off = tuple(int(v * f) for v in p.k_off)
+    p.b = max(math.ceil(lim.b_min * 128), min(math.floor(lim.b_max * 128), p.b))
+    return p
 
 
 @dataclass

@@ -12,13 +12,20 @@ def bench(rate_hz: int = DEFAULT_RATE_HZ, seconds: float = 1.0, cores: tuple[str
           "z80-python")) -> dict:
     """Run figure3 on the rig (three armed axis boards exchanging their shares of the force,
     the bus, the supervisor, the plant) for ``seconds`` of simulated time on each core; report
-    simulated seconds per wall second and T-states per wall second (all three boards)."""
-    from .supervisor import run_rig
+    simulated seconds per wall second and T-states per wall second (all three boards). At a
+    rate whose firmware accepts less, figure3's stiffness and damping come inside its limits
+    (``supervisor.fit_command``)."""
+    from dataclasses import replace
+
+    from .supervisor import fit_command, run_rig
+
+    sc = figure3()
+    sc = replace(sc, command=fit_command(sc.command, rate_hz))
 
     out: dict = {"rate_hz": rate_hz, "simulated_s": seconds, "cores": {}}
     for core in cores:
         start = time.perf_counter()
-        r = run_rig(figure3(), rate_hz=rate_hz, duration_s=seconds, core=core)
+        r = run_rig(sc, rate_hz=rate_hz, duration_s=seconds, core=core)
         wall = time.perf_counter() - start
         sim = r.rig.t / r.rig.clock_hz  # boot included: it runs the same boards
         out["cores"][core] = {

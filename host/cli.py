@@ -207,8 +207,9 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
     if args.write_limits and args.engine != "rig":
         raise UsageError("--write-limits derives the acceptance limits from the rig: "
                          "use --engine rig")
+    old = zwidth.load_grid(Path(args.grid)) if args.grid else None
     r = zwidth.measure(args.rate, args.engine, ks, bs, core=args.core, workers=args.workers,
-                       progress=_progress("zwidth"))
+                       progress=_progress("zwidth"), trials=old)
     trials = r.pop("trials")
     r["files"] = [str(p) for p in zwidth.write(trials, Path(args.out))] if args.out else []
     if args.write_limits:
@@ -447,6 +448,9 @@ def build_parser() -> argparse.ArgumentParser:
     zw.add_argument("--workers", type=positive(int, "--workers", 0, 256), default=None,
                     help="processes (default: one per core)")
     zw.add_argument("--out", default=None, help="folder for zwidth.png, grid.json, grid.csv")
+    zw.add_argument("--grid", default=None, metavar="grid.json",
+                    help="report (and derive limits from) the trials of an earlier run "
+                         "instead of measuring")
     zw.add_argument("--write-limits", action="store_true",
                     help="derive the acceptance limits of every measured rate from the rig's "
                          "largest held box (firmware/render_limits.json)")
@@ -486,7 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--target", required=True, help="equilibrium X0 x,y,z (m)")
     se.add_argument("--stiffness", type=within(float, "--stiffness", 0, 1000),
                     default=150.0, help="isotropic K, N/m")
-    se.add_argument("--damping", type=within(float, "--damping", 0, 100), default=20.0,
+    se.add_argument("--damping", type=within(float, "--damping", 0, 100), default=40.0,
                     help="isotropic b, N·s/m")
     se.add_argument("--error-limit", type=positive(float, "--error-limit", 0, 0.12),
                     default=0.08, help="clamp of each component of X0 − X, m")

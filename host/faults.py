@@ -35,7 +35,7 @@ def base_scenario() -> scenarios.Scenario:
     keep flowing), so that a fault strikes an arm in motion."""
     start = np.array([0.60, -0.20, 0.80])
     end = np.array([0.75, 0.20, 0.65])
-    cmd = ImpedanceCommand(x0=start, k=isotropic(150.0), b=isotropic(20.0), error_limit=0.04)
+    cmd = ImpedanceCommand(x0=start, k=isotropic(150.0), b=isotropic(40.0), error_limit=0.04)
     steps = 20
     moves = tuple((0.1 * i, start + (end - start) * i / steps) for i in range(1, steps + 1))
     return scenarios.Scenario("fault", start, cmd, duration_s=2.5, moves=moves)

@@ -84,14 +84,16 @@ WARMUP_TICKS = 2
 """Ticks run before the measured ones (the first adopts a set, the axes exchange states)."""
 
 
-def workload(name: str, rng: np.random.Generator) -> domain.Sample:
+def workload(name: str, rng: np.random.Generator,
+             rate_hz: int = DEFAULT_RATE_HZ) -> domain.Sample:
     """worst: every component active and both hills around the end point (worst+command and
     worst+set: the same, with command frames arriving during every measured tick, see
     :func:`cycles`); typical: stiffness, damping, gravity and force, no hill in range; idle:
-    the boot parameter set (all zero)."""
+    the boot parameter set (all zero). Stiffness and damping lie inside what the firmware
+    built for ``rate_hz`` accepts (the commands of worst+command must commit)."""
     name = "worst" if name.startswith("worst") else name
     s = domain.draw(rng)
-    p = s.params
+    p = domain.fit_to(s.params, domain.render_limits(rate_hz))
     x = np.array(golden.tick(3, s.inp, p, golden.AxisConstants(DEFAULT_RATE_HZ)).x) * 2.0**-29
     if name == "worst":
         p.flags = 7
@@ -233,7 +235,7 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     cmd_offset = budget // 2
     late = 0
     for wl in WORKLOADS:
-        s = workload(wl, np.random.default_rng(seed))
+        s = workload(wl, np.random.default_rng(seed), fw.rate_hz)
         args = (ticks, core, clock_hz, budget // 2, cmd_offset,
                 recorded is not None and wl in REPORTED)
         at_rate = _run_workload(fw, wl, s, budget, *args)

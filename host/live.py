@@ -41,7 +41,7 @@ def _command_ids() -> set[int]:
 
 def hold_command(x: np.ndarray) -> ImpedanceCommand:
     """What the rig's own supervisor commands at start: hold here, softly, gravity off-loaded."""
-    return ImpedanceCommand(x0=np.asarray(x, float), k=isotropic(150.0), b=isotropic(20.0),
+    return ImpedanceCommand(x0=np.asarray(x, float), k=isotropic(150.0), b=isotropic(40.0),
                             error_limit=0.08)
 
 

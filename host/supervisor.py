@@ -10,7 +10,7 @@ from dataclasses import dataclass, field, replace
 import can
 import numpy as np
 from impctl.emulator.rig import Rig
-from impctl.firmware import safety
+from impctl.firmware import domain, safety
 from impctl.firmware.build import DEFAULT_RATE_HZ
 from impctl.firmware.golden import ParamSet
 from impctl.protocol import dbc
@@ -211,6 +211,18 @@ def run_rig(sc: Scenario, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | No
         if stop is not None and stop():
             break
     return RigRun(traj, rig, sup, held)
+
+
+def fit_command(cmd: ImpedanceCommand, rate_hz: int) -> ImpedanceCommand:
+    """``cmd`` with its stiffness scaled down (the largest row sum of |K| to the limit) and its
+    damping clamped into the band the firmware built for ``rate_hz`` accepts."""
+    lim = domain.render_limits(rate_hz)
+    k = np.asarray(cmd.k, float)
+    top = float(np.max(np.sum(np.abs(k), axis=1)))
+    if top > lim.k_max:
+        k = k * (lim.k_max / top)
+    b = float(np.asarray(cmd.b, float).reshape(-1)[0])
+    return replace(cmd, k=k, b=isotropic(min(lim.b_max, max(lim.b_min, b))))
 
 
 def safe_command() -> ImpedanceCommand:

@@ -197,18 +197,21 @@ def grid(engines: tuple[str, ...], rates: tuple[float, ...], ks=K_GRID, bs=B_GRI
 
 @dataclass(frozen=True)
 class Region:
-    """The largest box of the grid held in every case: stiffness up to ``k_max`` with damping
-    from ``b_min`` to ``b_max``."""
+    """A box of the grid held in every case: stiffness up to ``k_max`` with damping from
+    ``b_min`` to ``b_max``; ``k_fail``: the next stiffness of the grid, not held throughout that
+    damping band (None: the grid ends first)."""
 
     k_max: float
     b_min: float
     b_max: float
+    k_fail: float | None = None
 
 
 def largest_box(trials: list[Trial]) -> Region | None:
     """Over the grid points of ``trials`` (one engine, one rate): the box [0, k_max] ×
-    [b_min, b_max] in which every point is held in every case, with the largest k_max (then the
-    widest damping range); None if not even K = 0 is held at some damping."""
+    [b_min, b_max] in which every point is held in every case, the one covering the most grid
+    points (stiffness × the damping values of the band; then the stiffer); None if no damping
+    holds even K = 0."""
     ok: dict[tuple[float, float], bool] = {}
     for t in trials:
         key = (t.k, t.b)
@@ -219,17 +222,18 @@ def largest_box(trials: list[Trial]) -> Region | None:
     for i, lo in enumerate(bs):
         for hi in bs[i:]:
             band = [b for b in bs if lo <= b <= hi]
-            kmax = None
+            kmax, fail = None, None
             for k in ks:
                 if all(ok.get((k, b), False) for b in band):
                     kmax = k
                 else:
+                    fail = k
                     break
             if kmax is None:
                 continue
-            score = (kmax, hi - lo)
+            score = (kmax * len(band), kmax)
             if best is None or score > best[0]:
-                best = (score, Region(kmax, lo, hi))
+                best = (score, Region(kmax, lo, hi, fail))
     return None if best is None else best[1]
 
 
@@ -285,7 +289,13 @@ def plot(trials: list[Trial], path: Path) -> Path:
                        color="#2a7f3f", zorder=3)
             ax.scatter([t.k for t in rig if not t.held], [t.b for t in rig if not t.held],
                        s=22, marker="x", color="#c44e52", zorder=3)
-            box = largest_box(rig) if rig else None
+            every = [t for t in trials if t.engine == "rig" and t.rate_hz == rate]
+            box = largest_box(every) if every else None
+            if every and all(t.overruns for t in every):
+                ax.text(0.5, 0.5, "the firmware does not fit this rate:\nevery tick overruns"
+                        f"\n(impctl cycles --rate {rate:g})", transform=ax.transAxes,
+                        ha="center", va="center", fontsize=9, color="#c44e52",
+                        bbox=dict(facecolor="white", alpha=0.85, edgecolor="none"))
             if box is not None:
                 ax.add_patch(matplotlib.patches.Rectangle(
                     (0, box.b_min), box.k_max, box.b_max - box.b_min, fill=False,
@@ -303,7 +313,8 @@ def plot(trials: list[Trial], path: Path) -> Path:
                           label="float law at the rate: held"),
                plt.Line2D([], [], marker="s", ls="", mfc="none", mec="#7f7f7f", ms=9,
                           label="float law, continuous time: held"),
-               plt.Line2D([], [], ls="--", color="#2a7f3f", label="rig: largest held box")]
+               plt.Line2D([], [], ls="--", color="#2a7f3f",
+                          label="rig: largest box held in both cases (accepted)")]
     fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8,
                frameon=False)
     fig.tight_layout(rect=(0, 0, 1, 0.94))
@@ -322,13 +333,17 @@ def rates_up_to(rate_hz: int) -> tuple[int, ...]:
 
 
 def measure(rate_hz: int, engine: str = "rig", ks=K_GRID, bs=B_GRID, core: str = "z80",
-            workers: int | None = None, progress=None) -> dict:
+            workers: int | None = None, progress=None,
+            trials: list[Trial] | None = None) -> dict:
     """The Z-width at every rate up to ``rate_hz``: the float law at each rate and in
-    continuous time, and with ``engine="rig"`` the rig too. Returns the report (its
-    ``trials`` are :class:`Trial` objects)."""
+    continuous time, and with ``engine="rig"`` the rig too (or the report of ``trials``
+    measured before). Returns the report (its ``trials`` are :class:`Trial` objects)."""
     engines = ("float", "continuous") + (("rig",) if engine == "rig" else ())
     rates = rates_up_to(rate_hz)
-    trials = grid(engines, rates, ks, bs, core=core, workers=workers, progress=progress)
+    if trials is None:
+        trials = grid(engines, rates, ks, bs, core=core, workers=workers, progress=progress)
+    else:
+        ks, bs = sorted({t.k for t in trials}), sorted({t.b for t in trials})
     return {"rates_hz": list(rates), "engines": list(engines), "k_grid": list(ks),
             "b_grid": list(bs), "criteria": {"settle_window_s": SETTLE_WINDOW_S,
                                              "amplitude_m": AMPLITUDE_M,
@@ -339,7 +354,9 @@ def measure(rate_hz: int, engine: str = "rig", ks=K_GRID, bs=B_GRID, core: str =
 
 def limits_table(report: dict, margin: float, command: str) -> dict:
     """The rig's largest held boxes as the acceptance table ``firmware/render_limits.json``
-    (:func:`impctl.firmware.domain.render_limits`)."""
+    (:func:`impctl.firmware.domain.render_limits`): ``margin`` is the fraction of the box's
+    stiffness the firmware gives up (0: the box's corners, measured held, are accepted, and
+    ``k_fail`` says how far the first stiffness not held lies beyond)."""
     rates = {}
     for entry in report["summary"].values():
         if entry["engine"] == "rig" and entry["largest_box"] is not None:
@@ -349,13 +366,19 @@ def limits_table(report: dict, margin: float, command: str) -> dict:
     return {"margin": margin, "command": command, "rates": rates}
 
 
+def load_grid(path: Path) -> list[Trial]:
+    """The trials of a ``grid.json`` written by :func:`write` (to derive limits again)."""
+    return [Trial(**row) for row in json.loads(Path(path).read_text())["trials"]]
+
+
 def format_report(r: dict) -> str:
     lines = [f"impctl zwidth: held impedances (K 0–{max(r['k_grid']):g} N/m × b "
              f"0–{max(r['b_grid']):g} N·s/m, free space and on the wall)"]
     for e in r["summary"].values():
         box = e["largest_box"]
-        where = ("none held" if box is None else
-                 f"K ≤ {box['k_max']:g} N/m with b {box['b_min']:g}–{box['b_max']:g} N·s/m")
+        where = "none held" if box is None else (
+            f"K ≤ {box['k_max']:g} N/m with b {box['b_min']:g}–{box['b_max']:g} N·s/m"
+            + (f" ({box['k_fail']:g} N/m not held)" if box.get("k_fail") else ""))
         lines.append(f"  {e['engine']:>10s} {e['rate_hz']:6g} Hz: {e['held']:3d}/{e['trials']}"
                      f" held; largest held box {where}")
     for f in r.get("files", []):

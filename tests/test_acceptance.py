@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from impctl.emulator.board import Board, BoardConfig
 from impctl.firmware import acceptance
-from impctl.firmware.build import cached
+from impctl.firmware.build import DEFAULT_RATE_HZ, cached
 from impctl.firmware.golden import PARAM_RECORDS, ParamSet
 from impctl.host.cli import main
 from impctl.host.fuzz import Fuzzer, _valid_sets, commands_done
@@ -16,7 +16,7 @@ from impctl.protocol import dbc
 from impctl.protocol.codec import Encoder, crc8, params_from_command
 from impctl.reference.scenarios import figure3
 
-FW = cached("axis", 25)
+FW = cached("axis", DEFAULT_RATE_HZ)
 BASE = dbc.message("CMD_X0").frame_id
 COMMIT = dbc.message("COMMIT").frame_id
 s16 = st.integers(-32768, 32767)
@@ -61,7 +61,7 @@ def test_every_command_the_codec_makes_is_accepted():
 
 
 def _board():
-    board = Board(FW.rom, BoardConfig(node_id=2, rate_hz=25))
+    board = Board(FW.rom, BoardConfig(node_id=2, rate_hz=FW.rate_hz))
     board.run_until(20_000)
     return board
 

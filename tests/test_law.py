@@ -207,7 +207,8 @@ def test_parameter_updates_are_atomic_whatever_the_frame_timing():
     sa.inp.dq = 0  # the encoders stand still: every tick sees the same inputs
     sb = domain.draw(rng)
     sb.inp = sa.inp
-    for s in (sa, sb):  # both re-arm the axes, which start in their safe state
+    for s in (sa, sb):  # both re-arm the axes, which start in their safe state; both inside
+        s.params = domain.fit_to(s.params, domain.render_limits(FW.rate_hz))  # the limits
         s.params.flags |= FLAG_ARM
     sets = {"A": sa.params, "B": sb.params}
     expect = {k: tuple(golden.tick(n, sa.inp, p, C).counts for n in (1, 2, 3))

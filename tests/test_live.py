@@ -32,7 +32,7 @@ def test_rig_follows_a_command_sent_on_the_virtual_bus():
         "r", live.serve(rig_bus, duration_s=2.5, start=np.array([0.70, 0.0, 0.80]))))
     t.start()
     time.sleep(0.4)
-    live.send(tool_bus, ImpedanceCommand(x0=TARGET, k=isotropic(150.0), b=isotropic(20.0),
+    live.send(tool_bus, ImpedanceCommand(x0=TARGET, k=isotropic(150.0), b=isotropic(40.0),
                                          error_limit=0.08))
     mon = live.Monitor()
     while t.is_alive():  # watch until the rig stops: the monitor's last view is the final one
@@ -120,7 +120,7 @@ def test_a_limp_rig_obeys_only_after_an_explicit_re_arm():
     tool_bus = can.Bus(interface="virtual", channel=channel)
     t = threading.Thread(target=lambda: live.serve(rig_bus, duration_s=2.0, hold=False))
     t.start()
-    cmd = ImpedanceCommand(x0=TARGET, k=isotropic(150.0), b=isotropic(20.0), error_limit=0.08)
+    cmd = ImpedanceCommand(x0=TARGET, k=isotropic(150.0), b=isotropic(40.0), error_limit=0.08)
     mon = live.Monitor()
 
     def watch(seconds):

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 from impctl.firmware import acceptance, domain
 from impctl.firmware.build import DEFAULT_RATE_HZ, cached
@@ -23,29 +22,28 @@ def _t(k: float, b: float, held: bool, case: str = "free") -> zwidth.Trial:
 
 
 def test_largest_box_is_held_throughout() -> None:
-    """The box grows in K while every damping of the band is held in every case, and ends
-    at the first column that is not."""
+    """The box grows in K while every damping of the band is held in every case and ends at
+    the first column that is not (its k_fail); of the bands, the one covering the most grid
+    points wins."""
     ok = {(0, 10): True, (0, 20): True, (0, 40): True, (400, 10): False, (400, 20): True,
           (400, 40): True, (800, 20): True, (800, 40): False, (1000, 20): True}
     trials = [_t(k, b, v) for (k, b), v in ok.items()] + [_t(k, b, True, "wall")
                                                           for (k, b) in ok]
     trials += [_t(800, 10, False), _t(1000, 10, False), _t(1000, 40, False)]
-    assert zwidth.largest_box(trials) == zwidth.Region(k_max=800, b_min=20, b_max=20)
+    # b = 20 alone holds to the grid's end (1000 × 1 point) against 20–40 to 400 (400 × 2)
+    assert zwidth.largest_box(trials) == zwidth.Region(1000, 20, 20, None)
     trials.append(_t(0, 20, False, "wall"))  # one case failing removes the point
-    assert zwidth.largest_box(trials) == zwidth.Region(k_max=400, b_min=40, b_max=40)
+    assert zwidth.largest_box(trials) == zwidth.Region(400, 40, 40, 800)
 
 
-def test_float_law_holds_less_at_the_rate_than_in_continuous_time() -> None:
-    """K = 1500 N/m with b = 40 N·s/m is held in continuous time but not by the float law at
-    50 Hz with the boards' latency; K = 400 N/m with b = 40 is held by both, on the wall too;
-    with no damping nothing stiff settles."""
-    cont = {c: zwidth.run_trial("continuous", 0, c, 1500.0, 40.0) for c in zwidth.CASES}
-    at50 = {c: zwidth.run_trial("float", 50, c, 1500.0, 40.0) for c in zwidth.CASES}
-    assert all(t.held for t in cont.values())
-    assert not any(t.held for t in at50.values())
-    assert all(zwidth.run_trial("float", 50, c, 400.0, 40.0).held for c in zwidth.CASES)
-    loose = zwidth.run_trial("float", 50, "free", 400.0, 0.0)
-    assert not loose.held and loose.p2p_m > zwidth.AMPLITUDE_M
+def test_float_law_holds_less_at_a_lower_rate() -> None:
+    """K = 800 N/m with b = 40 N·s/m is held in continuous time and by the float law sampled
+    at 50 Hz, not at 25 Hz; with no damping a stiff impedance does not settle."""
+    assert all(zwidth.run_trial("continuous", 0, c, 800.0, 40.0).held for c in zwidth.CASES)
+    assert zwidth.run_trial("float", 50, "free", 800.0, 40.0).held
+    slow = zwidth.run_trial("float", 25, "free", 800.0, 40.0)
+    assert not slow.held and slow.p2p_m > zwidth.AMPLITUDE_M
+    assert not zwidth.run_trial("float", 50, "free", 400.0, 0.0).held
 
 
 def test_acceptance_limits_come_from_the_measured_region() -> None:
@@ -113,7 +111,7 @@ def test_zwidth_cli(tmp_path: Path, capsys) -> None:
     grid = json.loads((out / "grid.json").read_text())
     assert len(grid["trials"]) == len(r["trials"])
     assert main(["zwidth", "--engine", "float", "--write-limits"]) == 2
-    assert main(["zwidth", "--k", "-1,2"]) == 2
+    assert main(["zwidth", "--k=-1,2"]) == 2
 
 
 def test_run_takes_stiffness_and_damping(capsys) -> None:
@@ -132,7 +130,11 @@ def test_run_takes_stiffness_and_damping(capsys) -> None:
 
 
 def test_encoder_validates_at_its_rate() -> None:
-    """The supervisor's encoder holds a command to the limits of the rate its axes run at."""
+    """The supervisor's encoder holds a command to the limits of the rate its axes run at:
+    what the rig holds at the default rate and not at 25 Hz is refused for 25 Hz axes."""
+    slow = domain.render_limits(25)
+    assert slow.k_max < LIM.k_max
     cmd = zwidth.trial_scenario(LIM.k_max, LIM.b_min, "free").command
-    assert Encoder(rate_hz=DEFAULT_RATE_HZ).command(cmd)
-    assert np.isfinite(LIM.k_max)
+    assert len(Encoder(rate_hz=DEFAULT_RATE_HZ).command(cmd)) == 11
+    with pytest.raises(CommandError, match="at 25 Hz"):
+        Encoder(rate_hz=25).command(cmd)

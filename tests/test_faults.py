@@ -58,4 +58,6 @@ def test_safety_doc_states_the_constants_the_firmware_is_built_with():
     assert f"b = {safety.SAFE_B:g} N·s/m" in doc
     assert safety.SAFE_TORQUE_FRACTION == 0.25 and "a quarter of its torque range" in doc
     assert f"{safety.SAFE_RATE_LIMIT} DAC counts of change per tick" in doc
-    assert f"sums to ≤ {domain.K_MAX:g} N/m" in doc
+    lim = domain.render_limits()
+    assert f"sums to at most the rate's limit ({lim.k_max:g} N/m at {lim.rate_hz} Hz)" in doc
+    assert f"**K ≤ {lim.k_max:g} N/m, b {lim.b_min:g}–{lim.b_max:g}**" in doc

@@ -315,16 +315,24 @@ def cmd_send(args: argparse.Namespace) -> int:
     except CommandError as e:
         raise UsageError(str(e)) from None
     bus = _bus(args)
+    where = f"{args.interface}:{args.channel or 'default'}"
     try:
-        frames = live.send(bus, cmd, seq=args.seq, arm=args.arm)
+        result = live.send_confirmed(bus, cmd, seq=args.seq, arm=args.arm,
+                                     timeout_s=args.timeout)
     except live.NoAnswer as e:
-        raise UsageError(f"{e}: is a rig running on {args.interface}:"
-                         f"{args.channel or 'default'}?") from None
+        print(f"impctl send: {e}: is a rig running on {where}?", file=sys.stderr)
+        return 3
     finally:
         bus.shutdown()
-    print(f"impctl send: {len(frames)} frames (10 records + COMMIT) on "
-          f"{args.interface}:{args.channel or 'default'}")
-    return 0
+    if args.json:
+        print(json.dumps({"seq": result.seq, "frames": len(result.frames), "ok": result.ok,
+                          "axes": {n: vars(a) for n, a in result.axes.items()}}, indent=2))
+    else:
+        print(f"impctl send: set {result.seq} ({len(result.frames)} frames: 10 records + "
+              f"COMMIT) on {where}")
+        for line in result.lines():
+            print(f"  {line}")
+    return result.exit_code
 
 
 def cmd_monitor(args: argparse.Namespace) -> int:
@@ -485,7 +493,9 @@ def build_parser() -> argparse.ArgumentParser:
     rg.add_argument("--json", action="store_true")
     rg.set_defaults(func=cmd_rig)
 
-    se = sub.add_parser("send", help="send one impedance command to a running rig")
+    se = sub.add_parser("send", help="send one impedance command to a running rig and wait for "
+                                     "each axis to take it (exit 0) or refuse it (1; 3: no "
+                                     "rig answered; 2: bad input)")
     bus_flags(se)
     se.add_argument("--target", required=True, help="equilibrium X0 x,y,z (m)")
     se.add_argument("--stiffness", type=within(float, "--stiffness", 0, 1000),
@@ -502,6 +512,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="re-arm: take the axes out of their safe state (if nothing is wrong)")
     se.add_argument("--seq", type=int, default=None,
                     help="sequence of the last accepted set (default: ask the axes by PING)")
+    se.add_argument("--timeout", type=positive(float, "--timeout", 0, 60), default=2.0,
+                    help="seconds to wait for every axis to commit or refuse the set")
+    se.add_argument("--json", action="store_true")
     se.set_defaults(func=cmd_send)
 
     mo = sub.add_parser("monitor", help="show live axis status from the bus")

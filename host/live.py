@@ -19,7 +19,7 @@ from pathlib import Path
 import can
 import numpy as np
 from impctl.emulator.rig import Rig
-from impctl.firmware import safety
+from impctl.firmware import domain, safety
 from impctl.firmware.build import DEFAULT_RATE_HZ
 from impctl.firmware.formats import from_q
 from impctl.protocol import dbc
@@ -140,6 +140,15 @@ class NoAnswer(RuntimeError):
     """No axis answered a PING on the bus."""
 
 
+def drain(bus: can.BusABC, limit: int = 100_000) -> int:
+    """Discard the frames already waiting on ``bus`` (a tool that just joined a busy bus has a
+    backlog: answers to a PING must come after it); returns how many."""
+    n = 0
+    while n < limit and bus.recv(timeout=0) is not None:
+        n += 1
+    return n
+
+
 def last_sequence(bus: can.BusABC, timeout_s: float = 3.0) -> int:
     """PING every axis (again every 0.5 s until they answer) and return the SEQ of the last
     parameter set they accepted (from their AXIS_E2E answers; the largest if they differ)."""
@@ -147,6 +156,7 @@ def last_sequence(bus: can.BusABC, timeout_s: float = 3.0) -> int:
     ping = db.get_message_by_name("PING")
     e2e = {m.frame_id: n for n, m in dbc.families()["AXIS_E2E"].items()}
     seqs: dict[int, int] = {}
+    drain(bus)
     t_end = time.monotonic() + timeout_s
     next_ping = 0.0
     while len(seqs) < 3 and time.monotonic() < t_end:
@@ -164,18 +174,134 @@ def last_sequence(bus: can.BusABC, timeout_s: float = 3.0) -> int:
 
 
 def send(bus: can.BusABC, cmd: ImpedanceCommand, seq: int | None = None,
-         arm: bool = False) -> list[can.Message]:
+         arm: bool = False, rate_hz: int = DEFAULT_RATE_HZ) -> list[can.Message]:
     """Put one impedance command (all ten records and a COMMIT) on the bus, as the set after
     ``seq`` (default: after the one the axes report); ``arm``: a re-arm, which takes axes out
-    of their safe state if nothing is wrong any more."""
+    of their safe state if nothing is wrong any more. Fire and forget: :func:`send_confirmed`
+    waits for the axes' answers."""
     last = last_sequence(bus) if seq is None else seq
-    params = params_from_command(cmd)
+    params = params_from_command(cmd, rate_hz=rate_hz)
     if arm:
         params = replace(params, flags=params.flags | safety.FLAG_ARM)
     frames = Encoder(seq=last).frames(params, full=True)
     for m in frames:
         bus.send(m)
     return frames
+
+
+E2E_SIGNALS = {"dlc": "REJ_DLC", "crc": "REJ_CRC", "alive": "REJ_ALIVE", "seq": "REJ_SEQ",
+               "incomplete": "REJ_INCOMPLETE", "limit": "REJ_LIMIT"}
+"""The rejection counters of AXIS_E2E, by reason (``firmware.acceptance.REASONS``)."""
+
+
+def e2e_reports(bus: can.BusABC, timeout_s: float = 1.0, want: int = 3,
+                ping_every_s: float = 0.3) -> dict[int, dict[str, int]]:
+    """PING every axis (again every ``ping_every_s``) and collect, per axis that answers
+    within ``timeout_s``, its AXIS_E2E: SEQ of the last accepted COMMIT and the rejection
+    counters by reason (saturating at 255): ``{"last_seq": …, "dlc": …, …, "limit": …}``."""
+    db = dbc.database()
+    e2e = {m.frame_id: n for n, m in dbc.families()["AXIS_E2E"].items()}
+    ping = dbc.message("PING")
+    out: dict[int, dict[str, int]] = {}
+    drain(bus)
+    t_end = time.monotonic() + timeout_s
+    next_ping = 0.0
+    while len(out) < want and time.monotonic() < t_end:
+        if time.monotonic() >= next_ping:
+            bus.send(can.Message(arbitration_id=ping.frame_id, data=ping.encode({"TARGET": 0}),
+                                 is_extended_id=False))
+            next_ping = time.monotonic() + ping_every_s
+        msg = bus.recv(timeout=0.02)
+        if msg is not None and msg.arbitration_id in e2e:
+            d = db.decode_message(msg.arbitration_id, bytes(msg.data))
+            out[e2e[msg.arbitration_id]] = {"last_seq": int(d["SEQ"]),
+                                            **{r: int(d[s]) for r, s in E2E_SIGNALS.items()}}
+    return out
+
+
+@dataclass
+class AxisReply:
+    """What one axis made of a command: ``accepted`` at ``seq``, or the ``reason`` it gave
+    (a rejection counter of AXIS_E2E that moved: dlc, crc, alive, seq, incomplete, limit; or
+    ``no answer``, ``not committed``)."""
+
+    axis: int
+    accepted: bool
+    seq: int | None
+    reason: str | None = None
+
+    def line(self, sent_seq: int, limits: str) -> str:
+        if self.accepted:
+            return f"axis {self.axis}: accepted at seq {self.seq}"
+        why = {"seq": f"seq: sequence {sent_seq} was taken by another sender "
+                      f"(the axis holds seq {self.seq})",
+               "limit": f"limit: a value outside the axis's limits ({limits})",
+               "incomplete": "incomplete: a record missing or from another attempt "
+                             "(SET_CRC)",
+               "no answer": "no answer to PING",
+               "not committed": f"not committed in time (the axis holds seq {self.seq})"}
+        return f"axis {self.axis}: rejected — {why.get(self.reason, self.reason)}"
+
+
+@dataclass
+class SendResult:
+    """A command sent and confirmed: the sequence it went out as, its frames, and each
+    axis's answer. ``exit_code``: 0 all three took it, 1 one or more refused it, 3 none
+    answered."""
+
+    seq: int
+    frames: list[can.Message]
+    axes: dict[int, AxisReply]
+    limits: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return len(self.axes) == 3 and all(a.accepted for a in self.axes.values())
+
+    @property
+    def exit_code(self) -> int:
+        if all(a.reason == "no answer" for a in self.axes.values()):
+            return 3
+        return 0 if self.ok else 1
+
+    def lines(self) -> list[str]:
+        return [self.axes[n].line(self.seq, self.limits) for n in sorted(self.axes)]
+
+
+def send_confirmed(bus: can.BusABC, cmd: ImpedanceCommand, seq: int | None = None,
+                   arm: bool = False, timeout_s: float = 2.0,
+                   rate_hz: int = DEFAULT_RATE_HZ) -> SendResult:
+    """Send ``cmd`` (:func:`send`) and wait, at most ``timeout_s``, until every axis reports it
+    committed (AXIS_E2E SEQ = the set's) or refused it (one of its rejection counters moved);
+    NoAnswer if no axis answers PING before the send."""
+    before = e2e_reports(bus)
+    if not before:
+        raise NoAnswer("no axis answered PING within 1 s")
+    last = max(r["last_seq"] for r in before.values()) if seq is None else seq
+    frames = send(bus, cmd, seq=last, arm=arm, rate_hz=rate_hz)
+    mine = (last + 1) & 0xFFFF
+    replies: dict[int, AxisReply] = {}
+    t_end = time.monotonic() + timeout_s
+    now: dict[int, dict[str, int]] = {}
+    while len(replies) < 3 and time.monotonic() < t_end:
+        now.update(e2e_reports(bus, timeout_s=0.25, want=3 - len(replies)))
+        for n, r in now.items():
+            if n in replies or n not in before:
+                continue
+            moved = [why for why in E2E_SIGNALS if r[why] != before[n][why]]
+            if moved:
+                replies[n] = AxisReply(n, False, r["last_seq"], moved[-1])
+            elif r["last_seq"] == mine:
+                replies[n] = AxisReply(n, True, mine)
+    for n in (1, 2, 3):
+        if n not in replies:
+            seen = now.get(n) or before.get(n)
+            replies[n] = AxisReply(n, False, None if seen is None else seen["last_seq"],
+                                   "not committed" if seen else "no answer")
+    lim = domain.render_limits(rate_hz)
+    return SendResult(mine, frames, replies,
+                      f"K ≤ {lim.k_max:g} N/m, b {lim.b_min:g}–{lim.b_max:g} N·s/m at "
+                      f"{rate_hz} Hz")
 
 
 @dataclass

@@ -83,9 +83,11 @@ def _across_processes(prefix: list[str], bus: list[str], tmp_path: Path) -> None
     rig = subprocess.Popen([*prefix, *IMPCTL, "rig", *bus, "--duration", "7", "--json",
                             "--log", str(tmp_path / "bus.log")],
                            stdout=subprocess.PIPE, text=True, env=env)
-    time.sleep(1.5)
-    subprocess.run([*prefix, *IMPCTL, "send", *bus, "--target", ",".join(map(str, TARGET))],
-                   check=True, env=env)
+    time.sleep(3.0)  # the rig process is up and its own hold command committed
+    sent = subprocess.run([*prefix, *IMPCTL, "send", *bus, "--target",
+                           ",".join(map(str, TARGET))], capture_output=True, text=True, env=env)
+    assert sent.returncode == 0, sent.stdout + sent.stderr  # every axis confirmed it
+    assert sent.stdout.count("accepted at seq 2") == 3
     mon = subprocess.run([*prefix, *IMPCTL, "monitor", *bus, "--duration", "1.0", "--json"],
                          check=True, capture_output=True, text=True, env=env)
     out, _ = rig.communicate(timeout=60)
@@ -142,3 +144,81 @@ def test_a_limp_rig_obeys_only_after_an_explicit_re_arm():
     tool_bus.shutdown()
     assert all(mon.axes[n].safe == [] for n in (1, 2, 3))
     assert all(mon.axes[n].commits == 2 for n in (1, 2, 3))
+
+
+def _live_rig(seconds: float):
+    """A live rig on a fresh virtual channel, in a thread: (thread, rig bus, a tool bus,
+    the channel)."""
+    channel = f"impctl-{uuid.uuid4().hex[:8]}"
+    rig_bus = can.Bus(interface="virtual", channel=channel)
+    tool_bus = can.Bus(interface="virtual", channel=channel)
+    t = threading.Thread(target=lambda: live.serve(rig_bus, duration_s=seconds,
+                                                   start=np.array([0.70, 0.0, 0.80])))
+    t.start()
+    time.sleep(0.7)  # the rig's own hold command committed (the axes report its SEQ)
+    return t, rig_bus, tool_bus, channel
+
+
+def test_send_is_confirmed_by_every_axis_or_refused_with_the_reason():
+    """A command every axis takes is confirmed per axis at its sequence number; a set sealed
+    after a sequence the axes never accepted is refused (its alive counter or SEQ), with the
+    reason and exit code 1; nothing answering is exit code 3."""
+    t, rig_bus, tool_bus, _ = _live_rig(3.5)
+    cmd = ImpedanceCommand(x0=TARGET, k=isotropic(150.0), b=isotropic(40.0), error_limit=0.08)
+    try:
+        ok = live.send_confirmed(tool_bus, cmd)
+        assert ok.ok and ok.exit_code == 0, ok.lines()
+        assert {a.seq for a in ok.axes.values()} == {ok.seq}
+        assert ok.lines()[0] == f"axis 1: accepted at seq {ok.seq}"
+        bad = live.send_confirmed(tool_bus, cmd, seq=ok.seq + 4)
+        assert bad.exit_code == 1 and not any(a.accepted for a in bad.axes.values())
+        assert {a.reason for a in bad.axes.values()} <= {"alive", "seq"}
+        assert all(a.seq == ok.seq for a in bad.axes.values())  # the axes kept the good set
+        assert "rejected — " in bad.lines()[2]
+    finally:
+        t.join()
+        rig_bus.shutdown()
+        tool_bus.shutdown()
+    empty = can.Bus(interface="virtual", channel=f"impctl-{uuid.uuid4().hex[:8]}")
+    try:
+        with pytest.raises(live.NoAnswer):
+            live.send_confirmed(empty, cmd)
+    finally:
+        empty.shutdown()
+    assert main(["send", "--target", "0.5,0.1,0.9", "--interface", "virtual", "--channel",
+                 f"impctl-{uuid.uuid4().hex[:8]}"]) == 3
+
+
+def test_racing_senders_never_mix_a_set_and_each_learns_its_fate(capsys):
+    """Two senders at once, both after the same sequence number: the axes never commit a
+    mixture (SET_CRC), at most one set wins, and each sender gets an answer per axis."""
+    t, rig_bus, tool_bus, channel = _live_rig(3.5)
+    other = can.Bus(interface="virtual", channel=channel)
+    a = ImpedanceCommand(x0=TARGET, k=isotropic(150.0), b=isotropic(40.0), error_limit=0.08)
+    b = ImpedanceCommand(x0=np.array([0.60, -0.10, 0.85]), k=isotropic(300.0),
+                         b=isotropic(30.0), error_limit=0.08)
+    try:
+        last = live.last_sequence(tool_bus)
+        out: dict[str, live.SendResult] = {}
+        ta = threading.Thread(target=lambda: out.setdefault(
+            "a", live.send_confirmed(tool_bus, a, seq=last)))
+        tb = threading.Thread(target=lambda: out.setdefault(
+            "b", live.send_confirmed(other, b, seq=last)))
+        ta.start()
+        tb.start()
+        ta.join()
+        tb.join()
+        final = live.e2e_reports(tool_bus)
+    finally:
+        t.join()
+        rig_bus.shutdown()
+        tool_bus.shutdown()
+        other.shutdown()
+    ra, rb = out["a"], out["b"]
+    assert ra.seq == rb.seq == last + 1
+    assert not (ra.ok and rb.ok)
+    for r in (ra, rb):
+        assert set(r.axes) == {1, 2, 3}
+        for ax in r.axes.values():
+            assert ax.accepted or ax.reason in ("seq", "incomplete", "alive", "not committed")
+    assert {rep["last_seq"] for rep in final.values()} <= {last, last + 1}

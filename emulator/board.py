@@ -330,6 +330,12 @@ class Board:
                         self._queued = None
         self._service()
 
+    def trim(self, keep: int) -> None:
+        """Forget all but the last ``keep`` entries of every history this board keeps (DAC
+        writes, frames sent, tick records, faults): a board that runs for days."""
+        for history in (self.dac_history, self.sent, self.ticks, self.faults):
+            del history[:-keep]
+
     def run_ticks(self, n: int) -> None:
         self.run_until(self.core.t + n * self.config.budget_t)
 

@@ -182,6 +182,13 @@ class Rig:
             for listen in self.sample_listeners:
                 listen(nxt)
 
+    def trim(self, keep: int) -> None:
+        """Forget all but the last ``keep`` entries of every history of the boards and the bus
+        (the live rig, which runs for days, streams what it keeps to its files instead)."""
+        for b in self.boards.values():
+            b.trim(keep)
+        del self.bus.frames[:-keep]
+
     def dac_latency(self, ticks: int) -> np.ndarray:
         """(ticks × 3) fractions of each control period at which each axis's new torque took
         effect in the plant: the end of the slice in which its board wrote the DAC (the plant

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 from impctl.firmware.build import DEFAULT_RATE_HZ
 from impctl.reference.scenarios import figure3
@@ -37,3 +38,60 @@ def bench(rate_hz: int = DEFAULT_RATE_HZ, seconds: float = 1.0, cores: tuple[str
                                 for b in r.rig.boards.values()),
         }
     return out
+
+
+def _rss_mb() -> float:
+    """Resident memory of this process now, MB (Linux: /proc/self/status)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError("no VmRSS in /proc/self/status")
+
+
+def soak(seconds: float, rate_hz: int = DEFAULT_RATE_HZ, log: Path | None = None) -> dict:
+    """The live rig (``live.serve``) in lockstep, as fast as it runs, for ``seconds`` of
+    simulated time on an in-process bus: resident memory after its first simulated second and
+    at the end, and the length of every history it keeps (bounded: ``live.LIVE_HISTORY``)."""
+    import uuid
+
+    import can
+
+    from . import live
+
+    bus = can.Bus(interface="virtual", channel=f"soak-{uuid.uuid4().hex[:8]}")
+    seen: dict = {}
+    per_s = int(rate_hz)
+
+    def on_tick(rig) -> None:
+        k = seen["ticks"] = seen.get("ticks", 0) + 1
+        if k == per_s:
+            seen["rss_start_mb"] = _rss_mb()
+        seen["sizes"] = {"bus_frames": len(rig.bus.frames),
+                         **{f"board{n}_{name}": len(getattr(b, name))
+                            for n, b in rig.boards.items()
+                            for name in ("dac_history", "sent", "ticks", "faults")}}
+
+    start = time.perf_counter()
+    try:
+        r = live.serve(bus, rate_hz=rate_hz, duration_s=seconds, realtime=False, log=log,
+                       on_tick=on_tick)
+    finally:
+        bus.shutdown()
+    wall = time.perf_counter() - start
+    end = _rss_mb()
+    return {"simulated_s": seconds, "rate_hz": rate_hz, "wall_s": wall,
+            "real_time_factor": seconds / wall, "ticks": r.ticks,
+            "rss_start_mb": seen.get("rss_start_mb", end), "rss_end_mb": end,
+            "rss_growth_mb": end - seen.get("rss_start_mb", end),
+            "history_limit": live.LIVE_HISTORY, "history_sizes": seen.get("sizes", {}),
+            "overruns": r.overruns}
+
+
+def format_soak(r: dict) -> str:
+    return (f"impctl bench --soak {r['simulated_s']:g}: the live rig in lockstep at "
+            f"{r['rate_hz']} Hz, {r['ticks']} ticks in {r['wall_s']:.0f} s "
+            f"({r['real_time_factor']:.1f}× real time), {r['overruns']} overruns\n"
+            f"  resident memory {r['rss_start_mb']:.1f} MB after 1 s, {r['rss_end_mb']:.1f} MB "
+            f"at the end ({r['rss_growth_mb']:+.1f} MB)\n"
+            f"  longest history {max(r['history_sizes'].values(), default=0)} entries "
+            f"(limit {r['history_limit']})")

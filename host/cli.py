@@ -225,6 +225,10 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from impctl.host import bench
 
+    if args.soak is not None:
+        r = bench.soak(args.soak, args.rate, log=Path(args.log) if args.log else None)
+        print(json.dumps(r, indent=2) if args.json else bench.format_soak(r))
+        return 0
     r = bench.bench(args.rate, args.seconds, tuple(args.core or ("z80", "z80-python")))
     print(json.dumps(r, indent=2) if args.json else bench.format_bench(r))
     return 0
@@ -471,6 +475,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="simulated seconds per core")
     be.add_argument("--core", action="append", choices=CORES,
                     help="a core to measure (repeatable; default both)")
+    be.add_argument("--soak", type=positive(float, "--soak", 0, 7 * 86400), default=None,
+                    metavar="S", help="instead: the live rig in lockstep for S simulated "
+                                      "seconds, resident memory at the start and the end")
+    be.add_argument("--log", default=None, help="with --soak: stream the bus log here")
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=cmd_bench)
 

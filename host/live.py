@@ -62,13 +62,25 @@ class ServeReport:
         return asdict(self)
 
 
+LIVE_HISTORY = 1000
+"""Entries of each history the live rig keeps in memory (its bus log streams to the file)."""
+
+
 def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | None = None,
           start: np.ndarray = HOLD_START, hold: bool = True, realtime: bool = True,
           log: Path | None = None, on_tick: Callable[[Rig], None] | None = None,
-          echoes_own: bool = False) -> ServeReport:
+          echoes_own: bool = False, history: int = LIVE_HISTORY) -> ServeReport:
     """Run the rig on ``bus`` until ``duration_s`` (None: until SIGINT or SIGTERM).
-    ``echoes_own``: the interface hands a sender its own frames back (udp_multicast does)."""
+    ``echoes_own``: the interface hands a sender its own frames back (udp_multicast does).
+    The rig keeps the last ``history`` entries of each history in memory; ``log`` receives
+    every frame as it ends on the wire (candump format, flushed every period, so it survives
+    the process)."""
     rig = Rig(Plant(q=joints_for(start)), rate_hz=rate_hz)
+    writer = None
+    if log is not None:
+        Path(log).parent.mkdir(parents=True, exist_ok=True)
+        writer = can.io.CanutilsLogWriter(str(log), channel="vcan0")
+        rig.bus.listeners.append(writer.on_message_received)
     wanted = _command_ids()
     echoes: Counter[tuple[int, bytes]] = Counter()
 
@@ -112,6 +124,9 @@ def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | N
                 rig.bus.submit(EXTERNAL, msg, rig.t)
                 report.external_frames += 1
             rig.step(midway=lambda: sup.period(None))
+            rig.trim(history)
+            if writer is not None:
+                writer.file.flush()
             k += 1
             if on_tick is not None:
                 on_tick(rig)
@@ -127,8 +142,8 @@ def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | N
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-        if log is not None:
-            rig.write_log(log)
+        if writer is not None:
+            writer.stop()
     sym = rig.fw.image.symbols
     report.x_final = spherical.forward(rig.plant.q).tolist()
     report.commits = {n: b.read_ram(sym["commits"], 1)[0] for n, b in rig.boards.items()}

@@ -222,3 +222,60 @@ def test_racing_senders_never_mix_a_set_and_each_learns_its_fate(capsys):
         for ax in r.axes.values():
             assert ax.accepted or ax.reason in ("seq", "incomplete", "alive", "not committed")
     assert {rep["last_seq"] for rep in final.values()} <= {last, last + 1}
+
+
+def test_live_rig_memory_stays_bounded_and_its_log_streams(tmp_path):
+    """Run long enough for every history to pass its limit: each stays at the limit, and the
+    bus log on disk holds every frame (it streams; python-can reads it back)."""
+    log = tmp_path / "bus.log"
+    bus = can.Bus(interface="virtual", channel=f"impctl-{uuid.uuid4().hex[:8]}")
+    sizes: list[dict[str, int]] = []
+
+    def on_tick(rig):
+        sizes.append({"frames": len(rig.bus.frames),
+                      **{f"{n}.{name}": len(getattr(b, name)) for n, b in rig.boards.items()
+                         for name in ("dac_history", "sent", "ticks", "faults")}})
+
+    try:
+        r = live.serve(bus, duration_s=6.0, realtime=False, log=log, on_tick=on_tick,
+                       history=40)
+    finally:
+        bus.shutdown()
+    assert r.ticks == 300
+    assert max(sizes[-1].values()) == 40 and all(max(s.values()) <= 40 for s in sizes)
+    assert sizes[-1]["frames"] == 40 and sizes[-1]["1.ticks"] == 40
+    frames = list(can.CanutilsLogReader(str(log)))
+    assert len(frames) >= 10 * r.ticks  # joint states, partials, statuses, heartbeat
+    assert sum(f.arbitration_id == 0x10 for f in frames) >= r.ticks  # every heartbeat
+
+
+@pytest.mark.parametrize("what", ["rig", "run"])
+def test_logs_survive_a_hard_kill(what, tmp_path):
+    """SIGKILL in the middle of ``impctl rig --log`` or ``impctl run --out``: the bus log and
+    the trajectory parse up to the last complete period."""
+    import csv
+    import signal
+
+    log = tmp_path / "bus.log"
+    if what == "rig":
+        cmd = [*IMPCTL, "rig", "--interface", "virtual", "--channel",
+               f"impctl-{uuid.uuid4().hex[:8]}", "--lockstep", "--duration", "600",
+               "--log", str(log)]
+    else:
+        cmd = [*IMPCTL, "run", "free", "--duration", "600", "--out", str(tmp_path)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 200_000):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    lines = log.read_text().splitlines()
+    assert len(lines) > 2000
+    good = lines if lines[-1].count("#") == 1 and log.read_text().endswith("\n") else lines[:-1]
+    (tmp_path / "complete.log").write_text("\n".join(good) + "\n")
+    frames = list(can.CanutilsLogReader(str(tmp_path / "complete.log")))
+    assert len(frames) == len(good)
+    if what == "run":
+        with (tmp_path / "trajectory.csv").open() as fh:
+            rows = list(csv.reader(fh))
+        assert len(rows) > 20 and all(len(r) == len(rows[0]) for r in rows[:-1])

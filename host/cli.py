@@ -343,6 +343,7 @@ def cmd_monitor(args: argparse.Namespace) -> int:
     import time
 
     from . import live
+    from .buses import receive
 
     bus = _bus(args)
     mon = live.Monitor()
@@ -350,7 +351,7 @@ def cmd_monitor(args: argparse.Namespace) -> int:
     last_print = 0.0
     try:
         while t_end is None or time.monotonic() < t_end:
-            msg = bus.recv(timeout=0.05)
+            msg = receive(bus, 0.05, mon.dropped)
             if msg is not None:
                 mon.feed(msg)
             now = time.monotonic()

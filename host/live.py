@@ -18,6 +18,7 @@ from pathlib import Path
 
 import can
 import numpy as np
+from cantools.database.errors import DecodeError
 from impctl.emulator.rig import Rig
 from impctl.firmware import domain, safety
 from impctl.firmware.build import DEFAULT_RATE_HZ
@@ -27,6 +28,8 @@ from impctl.protocol.codec import Encoder, params_from_command
 from impctl.reference import spherical
 from impctl.reference.command import ImpedanceCommand, isotropic
 from impctl.reference.plant import Plant, joints_for
+
+from .buses import receive
 
 EXTERNAL = 0x10
 """Sender number of frames that came in from the python-can bus (not a board)."""
@@ -57,6 +60,8 @@ class ServeReport:
     commits: dict[int, int] = field(default_factory=dict)
     overruns: int = 0
     stopped_by: str = "duration"
+    dropped: dict[str, int] = field(default_factory=dict)
+    """What came in that no CAN 2.0 node sends, by kind (``buses.receive``)."""
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -96,6 +101,7 @@ def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | N
 
     rig.bus.listeners.append(mirror)
     report = ServeReport()
+    dropped: Counter[str] = Counter()
     stop = {"why": None}
 
     def on_signal(signum, _frame):
@@ -114,8 +120,8 @@ def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | N
         ticks = None if duration_s is None else round(duration_s * rate_hz)
         k = 0
         while (ticks is None or k < ticks) and stop["why"] is None:
-            while (msg := bus.recv(timeout=0)) is not None:
-                if msg.arbitration_id not in wanted or msg.is_error_frame:
+            while (msg := receive(bus, 0.0, dropped)) is not None:
+                if msg.arbitration_id not in wanted:
                     continue
                 key = (msg.arbitration_id, bytes(msg.data))
                 if echoes[key]:
@@ -139,6 +145,7 @@ def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | N
         report.ticks = k
         report.wall_s = time.monotonic() - t0
         report.stopped_by = stop["why"] or "duration"
+        report.dropped = dict(dropped)
     finally:
         for s, h in old.items():
             signal.signal(s, h)
@@ -159,7 +166,7 @@ def drain(bus: can.BusABC, limit: int = 100_000) -> int:
     """Discard the frames already waiting on ``bus`` (a tool that just joined a busy bus has a
     backlog: answers to a PING must come after it); returns how many."""
     n = 0
-    while n < limit and bus.recv(timeout=0) is not None:
+    while n < limit and receive(bus, 0.0, Counter()) is not None:
         n += 1
     return n
 
@@ -179,7 +186,7 @@ def last_sequence(bus: can.BusABC, timeout_s: float = 3.0) -> int:
             bus.send(can.Message(arbitration_id=ping.frame_id, data=ping.encode({"TARGET": 0}),
                                  is_extended_id=False))
             next_ping = time.monotonic() + 0.5
-        msg = bus.recv(timeout=0.05)
+        msg = receive(bus, 0.05)
         if msg is not None and msg.arbitration_id in e2e:
             seqs[e2e[msg.arbitration_id]] = int(db.decode_message(msg.arbitration_id,
                                                                   bytes(msg.data))["SEQ"])
@@ -226,7 +233,7 @@ def e2e_reports(bus: can.BusABC, timeout_s: float = 1.0, want: int = 3,
             bus.send(can.Message(arbitration_id=ping.frame_id, data=ping.encode({"TARGET": 0}),
                                  is_extended_id=False))
             next_ping = time.monotonic() + ping_every_s
-        msg = bus.recv(timeout=0.02)
+        msg = receive(bus, 0.02)
         if msg is not None and msg.arbitration_id in e2e:
             d = db.decode_message(msg.arbitration_id, bytes(msg.data))
             out[e2e[msg.arbitration_id]] = {"last_seq": int(d["SEQ"]),
@@ -339,6 +346,8 @@ class Monitor:
     axes: dict[int, AxisView] = field(default_factory=lambda: {n: AxisView() for n in (1, 2, 3)})
     commits_seen: int = 0
     frames: int = 0
+    dropped: Counter = field(default_factory=Counter)
+    """What arrived that no CAN 2.0 node sends, by kind (``buses.receive``)."""
 
     def __post_init__(self) -> None:
         db = dbc.database()
@@ -349,6 +358,14 @@ class Monitor:
         self._db = db
 
     def feed(self, msg: can.Message) -> None:
+        """Take one frame in; one that does not decode as its message is counted as
+        ``malformed`` in ``dropped``."""
+        try:
+            self._feed(msg)
+        except (DecodeError, ValueError, KeyError, IndexError):
+            self.dropped["malformed"] += 1
+
+    def _feed(self, msg: can.Message) -> None:
         self.frames += 1
         fid = msg.arbitration_id
         if fid in self._state:
@@ -378,7 +395,7 @@ class Monitor:
 
     def as_dict(self) -> dict:
         return {"frames": self.frames, "commits_seen": self.commits_seen,
-                "end_point_m": self.end_point(),
+                "dropped": dict(self.dropped), "end_point_m": self.end_point(),
                 "axes": {n: vars(v) for n, v in self.axes.items()}}
 
     def line(self) -> str:

@@ -279,3 +279,69 @@ def test_logs_survive_a_hard_kill(what, tmp_path):
         with (tmp_path / "trajectory.csv").open() as fh:
             rows = list(csv.reader(fh))
         assert len(rows) > 20 and all(len(r) == len(rows[0]) for r in rows[:-1])
+
+
+HOSTILE = r"""
+import os, random, socket, time
+import can, msgpack
+from can.interfaces.udp_multicast.utils import pack_message
+group, port = "239.74.163.2", 43113
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
+rnd = random.Random(7)
+t_end = time.monotonic() + 2.5
+sent = 0
+while time.monotonic() < t_end:
+    kind = sent % 5
+    if kind == 0:
+        data = os.urandom(rnd.randrange(1, 200))                     # not msgpack
+    elif kind == 1:
+        data = msgpack.packb({"nonsense": rnd.random(), "arbitration_id": "x"})  # wrong fields
+    elif kind == 2:
+        data = os.urandom(60000) if sent % 25 == 2 else msgpack.packb([1, 2, 3])  # huge / odd
+    else:                                                           # frames of any id and DLC
+        dlc = rnd.randrange(0, 9)
+        fid = rnd.choice([rnd.randrange(0, 0x800), 0x81, 0x82, 0x83, 0x191, 0x1A1, 0x20F])
+        msg = can.Message(arbitration_id=fid, data=os.urandom(dlc), is_extended_id=False,
+                          timestamp=time.time())
+        if kind == 4 and sent % 3 == 0:
+            msg = can.Message(arbitration_id=rnd.randrange(0, 1 << 29), data=os.urandom(8))
+        data = pack_message(msg)
+    try:
+        s.sendto(data, (group, port))
+    except OSError:
+        pass
+    sent += 1
+    time.sleep(0.002)
+print(sent)
+"""
+
+
+def test_rig_and_monitor_survive_hostile_traffic_on_the_multicast_group():
+    """Garbage on the rig's multicast group — datagrams that are not msgpack, msgpack of the
+    wrong shape, a 60 kB payload, and python-can frames of any identifier, DLC and content —
+    for 2.5 s, from a bounded, self-stopping sender inside the private namespace: the rig runs
+    its whole duration and the monitor its own, each counting what it dropped."""
+    ns = _netns_or_skip()
+    try:
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        pre = ["ip", "netns", "exec", ns]
+        rig = subprocess.Popen([*pre, *IMPCTL, "rig", "--interface", "udp_multicast",
+                                "--duration", "6", "--json"], stdout=subprocess.PIPE,
+                               text=True, env=env)
+        time.sleep(2.0)
+        mon = subprocess.Popen([*pre, *IMPCTL, "monitor", "--interface", "udp_multicast",
+                                "--duration", "3", "--json"], stdout=subprocess.PIPE,
+                               text=True, env=env)
+        hostile = subprocess.run([*pre, sys.executable, "-c", HOSTILE], capture_output=True,
+                                 text=True, timeout=60, env=env)
+        assert hostile.returncode == 0, hostile.stderr
+        m_out, _ = mon.communicate(timeout=60)
+        r_out, _ = rig.communicate(timeout=60)
+    finally:
+        subprocess.run(["ip", "netns", "del", ns], check=False)
+    assert rig.returncode == 0 and mon.returncode == 0
+    r, m = json.loads(r_out), json.loads(m_out)
+    assert int(hostile.stdout) > 300
+    assert r["ticks"] == 300 and r["dropped"].get("undecodable", 0) > 50, r["dropped"]
+    assert sum(m["dropped"].values()) > 50 and m["frames"] > 100, m["dropped"]

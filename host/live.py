@@ -9,12 +9,14 @@ the bus; ``Monitor`` decodes the boards' JOINT_STATE and AXIS_STATUS frames into
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import TextIO
 
 import can
 import numpy as np
@@ -74,12 +76,16 @@ LIVE_HISTORY = 1000
 def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | None = None,
           start: np.ndarray = HOLD_START, hold: bool = True, realtime: bool = True,
           log: Path | None = None, on_tick: Callable[[Rig], None] | None = None,
-          echoes_own: bool = False, history: int = LIVE_HISTORY) -> ServeReport:
+          echoes_own: bool = False, history: int = LIVE_HISTORY,
+          report_every_s: float = 60.0, report_to: TextIO | None = None) -> ServeReport:
     """Run the rig on ``bus`` until ``duration_s`` (None: until SIGINT or SIGTERM).
     ``echoes_own``: the interface hands a sender its own frames back (udp_multicast does).
     The rig keeps the last ``history`` entries of each history in memory; ``log`` receives
     every frame as it ends on the wire (candump format, flushed every period, so it survives
-    the process)."""
+    the process). Paced in real time, it writes a line to ``report_to`` (default stderr) every
+    ``report_every_s`` of wall time: the periods that missed their real-time deadline in that
+    interval and in all."""
+    report_to = sys.stderr if report_to is None else report_to
     rig = Rig(Plant(q=joints_for(start)), rate_hz=rate_hz)
     writer = None
     if log is not None:
@@ -117,6 +123,7 @@ def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | N
     try:
         rig.boot(midway=lambda: sup.period(hold_cmd))
         t0 = time.monotonic()
+        next_report, late_then = t0 + report_every_s, 0
         ticks = None if duration_s is None else round(duration_s * rate_hz)
         k = 0
         while (ticks is None or k < ticks) and stop["why"] is None:
@@ -142,6 +149,13 @@ def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | N
                     time.sleep(ahead)
                 elif ahead < -1.0 / rate_hz:
                     report.late_ticks += 1
+                now = time.monotonic()
+                if now >= next_report:
+                    print(f"impctl rig: {now - t0:.0f} s, {k} periods; late (deadline missed) "
+                          f"{report.late_ticks - late_then} in the last "
+                          f"{report_every_s:g} s, {report.late_ticks} in all",
+                          file=report_to, flush=True)
+                    next_report, late_then = now + report_every_s, report.late_ticks
         report.ticks = k
         report.wall_s = time.monotonic() - t0
         report.stopped_by = stop["why"] or "duration"

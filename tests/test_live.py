@@ -345,3 +345,23 @@ def test_rig_and_monitor_survive_hostile_traffic_on_the_multicast_group():
     assert int(hostile.stdout) > 300
     assert r["ticks"] == 300 and r["dropped"].get("undecodable", 0) > 50, r["dropped"]
     assert sum(m["dropped"].values()) > 50 and m["frames"] > 100, m["dropped"]
+
+
+def test_live_rig_reports_late_periods_as_it_goes():
+    """Paced in real time, the rig writes a line every report interval: periods run, those
+    that missed their real-time deadline in the interval and in all."""
+    import io
+
+    bus = can.Bus(interface="virtual", channel=f"impctl-{uuid.uuid4().hex[:8]}")
+    out = io.StringIO()
+    try:
+        r = live.serve(bus, duration_s=1.6, report_every_s=0.5, report_to=out)
+    finally:
+        bus.shutdown()
+    lines = out.getvalue().splitlines()
+    assert 2 <= len(lines) <= 4
+    assert all(line.startswith("impctl rig: ") and line.endswith(" in all") for line in lines)
+    totals = [int(line.split()[-3]) for line in lines]
+    assert totals == sorted(totals) and totals[-1] <= r.late_ticks  # a running count
+    periods = [int(line.split()[4]) for line in lines]
+    assert periods == sorted(periods) and 0 < periods[-1] <= r.ticks

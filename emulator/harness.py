@@ -18,7 +18,8 @@ def _u16(v: int) -> bytes:
     return (v & 0xFFFF).to_bytes(2, "little")
 
 
-def feed_tick(board: Board, edge_t: int, node: int, others: dict[int, int]) -> None:
+def feed_tick(board: Board, edge_t: int, node: int, others: dict[int, int],
+              tick: int = 0) -> None:
     """The bus traffic of a healthy rig around one timer edge, for a board on its own: the
     other axes' JOINT_STATE frames (at about the times the rig's bus delivers them) and the
     supervisor's HEARTBEAT, so that the axis waits no longer than in the rig and stays armed."""
@@ -26,8 +27,8 @@ def feed_tick(board: Board, edge_t: int, node: int, others: dict[int, int]) -> N
 
     fam = dbc.families()["JOINT_STATE"]
     hb = dbc.message("HEARTBEAT")
-    board.deliver(can.Message(arbitration_id=hb.frame_id, data=bytes(2), is_extended_id=False),
-                  at_t=edge_t - 8000)
+    board.deliver(can.Message(arbitration_id=hb.frame_id, data=bytes([tick & 0xFF, 0]),
+                              is_extended_id=False), at_t=edge_t - 8000)  # COUNTER: the tick
     for i, (other, count) in enumerate(sorted(others.items())):
         if other == node:
             continue
@@ -68,6 +69,7 @@ class AxisHarness:
         self.board = Board(fw.rom, cfg)
         self.sym = fw.image.symbols
         self.board.run_until(cfg.budget_t // 2)  # boot: init runs, then the CPU halts
+        self._tick = 0
 
     # -- memory ----------------------------------------------------------------------------
     def poke(self, name: str, data: bytes, offset: int = 0) -> None:
@@ -117,7 +119,8 @@ class AxisHarness:
         b = self.board
         b.run_until(b._next_edge - 9000)  # idle, before the next timer edge
         own = (inp.th, inp.ph, inp.rho)[self.node - 1]
-        feed_tick(b, b._next_edge, self.node, others)
+        self._tick = (self._tick + 1) & 0xFF  # one heartbeat per tick, counting as one sender
+        feed_tick(b, b._next_edge, self.node, others, self._tick)
         b.run_until(b._next_edge - 16)
         self.poke("safe", b"\x00")  # armed (the harness sets the parameters directly)
         self.poke("last_pos", _u16(own - inp.dq))

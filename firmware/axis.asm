@@ -114,7 +114,9 @@ cq_tail         EQU cq_head + 1         ; byte: next entry the receive interrupt
 cq_count        EQU cq_head + 2         ; byte: entries queued
 cq_lost         EQU cq_head + 3         ; byte: command frames lost to a full queue (saturating)
 c_stage         EQU cq_head + 4         ; byte: stage of the COMMIT at the head (0: none yet)
-RAM_CLEAR       EQU c_stage + 1 - RAM_START
+hb_last         EQU c_stage + 1         ; byte: COUNTER of the last HEARTBEAT
+hb_hist         EQU hb_last + 1         ; byte: the last eight heartbeats, bit set = a break
+RAM_CLEAR       EQU hb_hist + 1 - RAM_START
 
         ORG ROM_START
 reset:
@@ -436,10 +438,12 @@ tick_out:
 
 ; ---------------------------------------------------------------------------------------------
 ; safety -- this tick's checks (impctl.firmware.safety): a heartbeat within HB_TIMEOUT ticks,
-; every other axis's state at most STALE_TICKS old, no overrun since the last tick. A failed
+; every other axis's state at most STALE_TICKS old, no overrun since the last tick, fewer than
+; HB_BREAKS breaks of the heartbeat COUNTER sequence among the last eight heartbeats. A failed
 ; check adds its reason to `safe`; a set with FLAG_ARM adopted at this tick clears `safe` if
 ; every check passed.
-;   in: hb_age, rx_age, overruns, last_ovr, arm_req;  out: safe, last_ovr;  clobbers: AF, B, HL
+;   in: hb_age, rx_age, overruns, last_ovr, arm_req, hb_hist;  out: safe, last_ovr
+;   clobbers: AF, B, HL
 ;   T-states: about 240
 ; ---------------------------------------------------------------------------------------------
 safety:
@@ -472,6 +476,22 @@ sf_fresh:
         ld (hl), a
         set 3, b                        ; SAFE_OVERRUN
 sf_ovr:
+        push de                         ; breaks of the heartbeat sequence among the last 8
+        ld a, (hb_hist)
+        ld de, 0800h                    ; D = bits to count, E = breaks
+sf_pop:
+        add a, a
+        jr nc, sf_pop0
+        inc e
+sf_pop0:
+        dec d
+        jr nz, sf_pop
+        ld a, e
+        pop de
+        cp HB_BREAKS
+        jr c, sf_one
+        set 5, b                        ; SAFE_SUPERVISORS: a second heartbeat source
+sf_one:
         ld a, (arm_req)
         or a
         jr z, sf_latch
@@ -803,6 +823,21 @@ rx_next:
         jr nz, rx_not_hb
         xor a
         ld (hb_age), a
+        ld a, c                         ; COUNTER the last + 1, or a break (two senders?)
+        or a
+        jr z, rx_hb_counted
+        in a, (PORT_CAN_RX_DATA + OFS_HEARTBEAT_COUNTER)
+        ld hl, hb_last
+        ld e, (hl)
+        ld (hl), a
+        dec a
+        sub e                           ; Z: the last counter + 1
+        ld hl, hb_hist
+        sla (hl)
+        or a
+        jr z, rx_hb_counted
+        inc (hl)
+rx_hb_counted:
         ld a, c
         cp OFS_HEARTBEAT_STATE + 1
         jp c, rx_pop

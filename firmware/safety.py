@@ -8,7 +8,9 @@ and again whenever, at the start of a tick, one of these holds:
 - stale state: another axis's joint state is older than ``STALE_TICKS`` ticks;
 - overrun: a timer tick came while the previous tick was still running;
 - partial: an armed axis did not get the other axes' partial forces of this tick before
-  ``PART_DEADLINE`` (checked mid-tick: the rest of that tick already runs on the safe set).
+  ``PART_DEADLINE`` (checked mid-tick: the rest of that tick already runs on the safe set);
+- supervisors: at least ``HB_BREAKS`` of the last eight HEARTBEATs broke the COUNTER sequence
+  (a counter other than the last + 1): more than one supervisor is sending.
 
 The switch takes effect in the tick that detects the condition (the law of that very tick runs
 on the safe set). Only an accepted parameter set carrying ``FLAG_ARM``, adopted at a tick where
@@ -23,6 +25,13 @@ FLAG_ARM = 8
 """Parameter-set flag: adopt this set as a re-arm (leave the safe state)."""
 
 SAFE_BOOT, SAFE_HEARTBEAT, SAFE_STALE, SAFE_OVERRUN, SAFE_PARTIAL = 1, 2, 4, 8, 16
+SAFE_SUPERVISORS = 32
+HB_BREAKS = 3
+"""Breaks of the HEARTBEAT COUNTER sequence among the last eight heartbeats at which an axis
+concludes that two supervisors are sending: a heartbeat lost or corrupted on the way, or a
+supervisor that restarted, makes one break; a second sender makes one at nearly every
+heartbeat. The safe state it causes lasts until one sender remains for long enough that the
+last eight heartbeats hold fewer breaks, and a re-arm."""
 HB_TIMEOUT_TICKS = 3
 STALE_TICKS = 3
 SAFE_B = 20.0  # N·s/m
@@ -67,12 +76,13 @@ def safe_params() -> ParamSet:
 
 def reasons(bits: int) -> list[str]:
     names = {SAFE_BOOT: "boot", SAFE_HEARTBEAT: "heartbeat", SAFE_STALE: "stale_state",
-             SAFE_OVERRUN: "overrun", SAFE_PARTIAL: "partial"}
+             SAFE_OVERRUN: "overrun", SAFE_PARTIAL: "partial", SAFE_SUPERVISORS: "supervisors"}
     return [n for b, n in names.items() if bits & b]
 
 
 def constants() -> dict[str, int]:
     return {"FLAG_ARM": FLAG_ARM, "SAFE_BOOT": SAFE_BOOT, "SAFE_HEARTBEAT": SAFE_HEARTBEAT,
             "SAFE_STALE": SAFE_STALE, "SAFE_OVERRUN": SAFE_OVERRUN, "SAFE_PARTIAL": SAFE_PARTIAL,
+            "SAFE_SUPERVISORS": SAFE_SUPERVISORS, "HB_BREAKS": HB_BREAKS,
             "HB_TIMEOUT": HB_TIMEOUT_TICKS, "STALE_TICKS": STALE_TICKS, "CMD_STEP_T": CMD_STEP_T,
             "CMD_STEP_SHORT_T": CMD_STEP_SHORT_T, "HB_ACTIVATE": HB_ACTIVATE}

@@ -27,7 +27,7 @@ FAULT_AT_S = 1.0
 FLOOD_S = 0.5
 CORRUPT_FRACTION = 0.1
 FAULTS = ("supervisor-loss", "stale-state", "partial-loss", "corrupt", "replay", "flood",
-          "reboot", "overrun")
+          "reboot", "overrun", "second-supervisor")
 
 
 def base_scenario() -> scenarios.Scenario:
@@ -105,6 +105,14 @@ class Injector:
         elif self.kind == "reboot" and k == self.fault_tick:
             rig.boards[2].reset()
             self.injected += 1
+        elif self.kind == "second-supervisor":
+            # another supervisor's heartbeat every period, a quarter period after the first's,
+            # with its own COUNTER
+            hb = dbc.message("HEARTBEAT").frame_id
+            msg = can.Message(arbitration_id=hb, data=bytes([(100 + self.injected) & 0xFF, 0]),
+                              is_extended_id=False)
+            rig.bus.submit(4, msg, rig.t + rig.budget_t // 4)
+            self.injected += 1
         elif self.kind == "overrun" and k == self.fault_tick:
             b = rig.boards[1]
             b.run_until(rig.t + 5000)  # into the tick, then a 1.2-period bus hold
@@ -138,7 +146,8 @@ def run_fault(kind: str, rate_hz: int = DEFAULT_RATE_HZ, seed: int = 0) -> dict:
     want = {"supervisor-loss": safety.SAFE_HEARTBEAT, "stale-state": safety.SAFE_STALE,
             "partial-loss": safety.SAFE_PARTIAL,
             "flood": safety.SAFE_STALE | safety.SAFE_HEARTBEAT, "reboot": safety.SAFE_BOOT,
-            "overrun": safety.SAFE_OVERRUN}.get(kind)
+            "overrun": safety.SAFE_OVERRUN,
+            "second-supervisor": safety.SAFE_SUPERVISORS}.get(kind)
     status = _status_ticks(rig)
     per_axis = {}
     detect_ticks = []

@@ -3,13 +3,15 @@ tick that notices it, and nothing invalid is accepted."""
 
 import json
 
+import can
+import numpy as np
 import pytest
 from impctl.firmware import safety
 from impctl.host.cli import main
 from impctl.host.faults import FAULTS, run_fault
 
 SAFE_STATE_FAULTS = {"supervisor-loss": 3, "stale-state": 3, "partial-loss": 0, "flood": 3,
-                     "overrun": 2, "reboot": 1}
+                     "overrun": 2, "reboot": 1, "second-supervisor": safety.HB_BREAKS}
 
 
 @pytest.mark.parametrize("kind", FAULTS)
@@ -61,3 +63,40 @@ def test_safety_doc_states_the_constants_the_firmware_is_built_with():
     lim = domain.render_limits()
     assert f"sums to at most the rate's limit ({lim.k_max:g} N/m at {lim.rate_hz} Hz)" in doc
     assert f"**K ≤ {lim.k_max:g} N/m, b {lim.b_min:g}–{lim.b_max:g}**" in doc
+
+
+def test_one_broken_heartbeat_is_not_a_second_supervisor():
+    """A heartbeat lost on the way (the COUNTER jumps by two) is one break: the axes stay armed;
+    two senders interleaving their counters make a break at every heartbeat and the axes hold
+    their safe impedance (supervisors) until the last eight heartbeats break fewer than
+    HB_BREAKS times again — then a re-arm takes them out."""
+    from impctl.emulator.harness import BoardsOnBus
+    from impctl.firmware import domain
+    from impctl.firmware.build import cached
+    from impctl.protocol import dbc
+
+    fw = cached("axis")
+    h = BoardsOnBus(fw)
+    h.run_until(h.period_t // 2)
+    p = domain.fit_to(domain.draw(np.random.default_rng(2)).params, domain.render_limits())
+    h.set_params(p)
+    h.run_ticks(4)
+    safe = lambda: {n: h.peek(n, "safe", 1)[0] for n in (1, 2, 3)}  # noqa: E731
+    assert safe() == {1: 0, 2: 0, 3: 0}
+    h._hb_count += 1  # one heartbeat lost
+    h.run_ticks(10)
+    assert safe() == {1: 0, 2: 0, 3: 0}
+    hb = dbc.message("HEARTBEAT").frame_id
+    for k in range(4):  # a second sender, a quarter period after the first
+        h.send([can.Message(arbitration_id=hb, data=bytes([200 + k, 0]), is_extended_id=False)],
+               at_t=h.next_edge + h.period_t // 4)
+        h.run_ticks(1)
+    assert all(v & safety.SAFE_SUPERVISORS for v in safe().values())
+    h.poke("arm_req", b"\x08")  # what adopting a set with FLAG_ARM requests: refused while
+    h.run_ticks(1)               # the breaks are in the last eight heartbeats
+    assert all(v & safety.SAFE_SUPERVISORS for v in safe().values())
+    h.run_ticks(9)  # the second sender has stopped: eight clean heartbeats
+    assert all(h.peek(n, "hb_hist", 1)[0] == 0 for n in (1, 2, 3))
+    h.poke("arm_req", b"\x08")
+    h.run_ticks(2)
+    assert safe() == {1: 0, 2: 0, 3: 0}

@@ -116,7 +116,8 @@ cq_lost         EQU cq_head + 3         ; byte: command frames lost to a full qu
 c_stage         EQU cq_head + 4         ; byte: stage of the COMMIT at the head (0: none yet)
 hb_last         EQU c_stage + 1         ; byte: COUNTER of the last HEARTBEAT
 hb_hist         EQU hb_last + 1         ; byte: the last eight heartbeats, bit set = a break
-RAM_CLEAR       EQU hb_hist + 1 - RAM_START
+hb_broken       EQU hb_hist + 1         ; byte: the bits set in hb_hist
+RAM_CLEAR       EQU hb_broken + 1 - RAM_START
 
         ORG ROM_START
 reset:
@@ -199,6 +200,10 @@ init_filter:
 
 main:
         di
+        in a, (PORT_TICK_TIME_LO)       ; the time in the period first, then the flag: an
+        ld l, a                         ; edge between the two finds the old period's time,
+        in a, (PORT_TICK_TIME_HI)       ; which the guard below refuses (the other order let
+        ld h, a                         ; an edge there start a step that held the tick off)
         ld a, (tick_flag)
         or a
         jr nz, main_tick
@@ -210,9 +215,10 @@ main_halt:
         halt
         jr main
 main_cmd:                               ; command frames wait: one step, if it ends before
-        ld de, CMD_DEADLINE_SHORT       ; the next timer edge (a tick is never held off):
-        ld a, (c_stage)                 ; a hill record's peak-force check makes its step
-        or a                            ; the longest, the others fit a shorter guard
+        push hl                         ; the next timer edge (a tick is never held off):
+        ld de, CMD_DEADLINE_SHORT       ; a hill record's peak-force check makes its step
+        ld a, (c_stage)                 ; the longest, the others fit a shorter guard
+        or a
         jr nz, main_guard
         ld a, (cq_head)
         ld l, a
@@ -232,10 +238,7 @@ main_cmd:                               ; command frames wait: one step, if it e
 main_long:
         ld de, CMD_DEADLINE
 main_guard:
-        in a, (PORT_TICK_TIME_LO)
-        ld l, a
-        in a, (PORT_TICK_TIME_HI)
-        ld h, a
+        pop hl                          ; HL = the time read at main
         or a
         sbc hl, de
         jr nc, main_halt
@@ -442,7 +445,7 @@ tick_out:
 ; HB_BREAKS breaks of the heartbeat COUNTER sequence among the last eight heartbeats. A failed
 ; check adds its reason to `safe`; a set with FLAG_ARM adopted at this tick clears `safe` if
 ; every check passed.
-;   in: hb_age, rx_age, overruns, last_ovr, arm_req, hb_hist;  out: safe, last_ovr
+;   in: hb_age, rx_age, overruns, last_ovr, arm_req, hb_broken;  out: safe, last_ovr
 ;   clobbers: AF, B, HL
 ;   T-states: about 240
 ; ---------------------------------------------------------------------------------------------
@@ -476,18 +479,7 @@ sf_fresh:
         ld (hl), a
         set 3, b                        ; SAFE_OVERRUN
 sf_ovr:
-        push de                         ; breaks of the heartbeat sequence among the last 8
-        ld a, (hb_hist)
-        ld de, 0800h                    ; D = bits to count, E = breaks
-sf_pop:
-        add a, a
-        jr nc, sf_pop0
-        inc e
-sf_pop0:
-        dec d
-        jr nz, sf_pop
-        ld a, e
-        pop de
+        ld a, (hb_broken)               ; breaks of the heartbeat sequence among the last 8
         cp HB_BREAKS
         jr c, sf_one
         set 5, b                        ; SAFE_SUPERVISORS: a second heartbeat source
@@ -833,9 +825,15 @@ rx_next:
         dec a
         sub e                           ; Z: the last counter + 1
         ld hl, hb_hist
-        sla (hl)
+        sla (hl)                        ; the oldest heartbeat leaves the window
+        ld hl, hb_broken
+        jr nc, rx_hb_kept
+        dec (hl)
+rx_hb_kept:
         or a
         jr z, rx_hb_counted
+        inc (hl)                        ; a break: counted, and bit 0 of the window
+        ld hl, hb_hist
         inc (hl)
 rx_hb_counted:
         ld a, c

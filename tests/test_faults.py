@@ -96,7 +96,8 @@ def test_one_broken_heartbeat_is_not_a_second_supervisor():
     h.run_ticks(1)               # the breaks are in the last eight heartbeats
     assert all(v & safety.SAFE_SUPERVISORS for v in safe().values())
     h.run_ticks(9)  # the second sender has stopped: eight clean heartbeats
-    assert all(h.peek(n, "hb_hist", 1)[0] == 0 for n in (1, 2, 3))
+    assert all(h.peek(n, "hb_hist", 1)[0] == 0 == h.peek(n, "hb_broken", 1)[0]
+               for n in (1, 2, 3))
     h.poke("arm_req", b"\x08")
     h.run_ticks(2)
     assert safe() == {1: 0, 2: 0, 3: 0}

@@ -107,8 +107,8 @@ def test_axis_status_reports_torque_and_busy_time_as_the_boards_measure_them():
 def test_figure3_on_the_rig_follows_the_float_twin(capsys):
     """The rig avoids the invader and reaches the target as its float twin does. Sliding past
     the hill amplifies the fixed-point law's differences from the float law (a few LSB of
-    torque): on seed 0 the rig drifts up to ~6 mm from the float twin during the avoidance and
-    rejoins it at the target (seeds 1-4: 0.3-1.5 mm). The golden twin test below shows the
+    torque): on seed 0 the rig drifts up to ~3 mm from the float twin during the avoidance and
+    rejoins it at the target (seeds 1-4: 0.2-1.4 mm). The golden twin test below shows the
     drift is the integer law's, not the rig's."""
     import json
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -581,9 +582,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+_NEGATIVE = re.compile(r"-\.?\d[\d.,eE+\-]*")
+
+
+def negative_values_joined(argv: Sequence[str]) -> list[str]:
+    """``--q -0.7,2.1,0.2`` as ``--q=-0.7,2.1,0.2``: argparse takes a token that starts with a
+    minus for an option unless it is one plain number, so a list (or a number in exponent form)
+    that starts negative would be refused; joined to its flag it is the flag's value."""
+    out: list[str] = []
+    for tok in argv:
+        if out and _NEGATIVE.fullmatch(tok) and out[-1].startswith("--") and "=" not in out[-1]:
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(negative_values_joined(sys.argv[1:] if argv is None else argv))
     try:
         return args.func(args)
     except UsageError as e:

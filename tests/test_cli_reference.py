@@ -43,3 +43,20 @@ def test_figures_written(tmp_path):
         assert main(["figure", str(n), "--out", str(tmp_path)]) == 0
         png = tmp_path / f"figure{n}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def test_lists_that_start_negative_are_taken_as_typed(capsys):
+    """``--q -0.7,2.1,0.2`` (argparse alone takes the list for an option and refuses it)."""
+    import json
+
+    from impctl.host.cli import negative_values_joined
+
+    assert negative_values_joined(["mobility", "--q", "-0.7,2.1,0.2", "--json"]) == \
+        ["mobility", "--q=-0.7,2.1,0.2", "--json"]
+    assert negative_values_joined(["send", "--target", "-.2,0.5,0.9"]) == \
+        ["send", "--target=-.2,0.5,0.9"]
+    assert negative_values_joined(["run", "figure3", "-h"]) == ["run", "figure3", "-h"]
+    assert main(["mobility", "--lengths", "1,2,3", "--q", "-0.7,2.1,0.2", "--json"]) == 0
+    typed = json.loads(capsys.readouterr().out)
+    assert main(["mobility", "--lengths", "1,2,3", "--q=-0.7,2.1,0.2", "--json"]) == 0
+    assert typed == json.loads(capsys.readouterr().out)  # the same as the = form

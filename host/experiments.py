@@ -119,19 +119,6 @@ def _record(scope: dict, from_s: float, to_s: float | None, rig) -> None:
     scope["waves"] = Waves(rig, round(from_s * rig.clock_hz), to_t)
 
 
-def longest_tick(waves, rig) -> tuple[int, int] | None:
-    """(timer edge, node) of the tick with the most busy T-states that the probes saw whole."""
-    lo = waves.t_from
-    hi = waves.t_to if waves.t_to is not None else rig.t
-    best = None
-    for node, board in rig.boards.items():
-        for t in board.ticks:
-            if t.busy_t is not None and lo <= t.edge_t and t.edge_t + rig.budget_t <= hi \
-                    and (best is None or t.busy_t > best[0]):
-                best = (t.busy_t, t.edge_t, node)
-    return None if best is None else (best[1], best[2])
-
-
 def with_impedance(sc: scenarios.Scenario, k: np.ndarray | None, b: float | None,
                    rate_hz: int) -> scenarios.Scenario:
     """``sc`` with stiffness ``k`` (3×3, N/m) and isotropic damping ``b`` (N·s/m) where given,
@@ -248,7 +235,8 @@ def write_outputs(out: Path, sc, traj: closedloop.Trajectory, rig, report: dict,
     else:
         (out / "cycles.json").write_text(json.dumps(report["cycles"], indent=2) + "\n")
         files += [out / "bus.log", out / "cycles.json"]
-        tick = longest_tick(waves, rig) if waves is not None else None
+        tick = None if waves is None else timeline.longest_tick(
+            rig.boards, waves.t_from, waves.t_to if waves.t_to is not None else rig.t)
         if tick is not None:
             edge, node = tick
             view = timeline.tick_view(

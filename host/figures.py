@@ -13,6 +13,19 @@ from impctl.reference import mobility, planar
 from impctl.reference.impedance import Obstacle, Stiffness
 from matplotlib.patches import Ellipse
 
+
+def save_with_legend(fig, handles: list, path: Path, dpi: int, top: float = 0.95) -> Path:
+    """A figure with one legend row across its top (the plot area below ``top``), saved to
+    ``path`` (folders made) and closed."""
+    fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8,
+               frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, top))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 LENGTHS = np.array([1.0, 2.0, 3.0])
 DENSITY = 1.0
 END_POINT = np.array([2.5, 3.0])

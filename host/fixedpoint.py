@@ -183,10 +183,9 @@ def _run_workload(fw, wl: str, s: domain.Sample, period_t: int, ticks: int, core
                   else None}
     out["late_deliveries"] = h.late_deliveries
     if waves is not None:
-        longest = max((t for b in h.boards.values() for t in b.ticks
-                       if t.edge_t >= first_edge and t.busy_t is not None),
-                      key=lambda t: t.busy_t)
-        out["recorded"] = (waves, longest.edge_t)
+        from .timeline import longest_tick
+
+        out["recorded"] = (waves, longest_tick(h.boards, first_edge)[0])
     return out
 
 

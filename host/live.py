@@ -188,25 +188,10 @@ def drain(bus: can.BusABC, limit: int = 100_000) -> int:
 def last_sequence(bus: can.BusABC, timeout_s: float = 3.0) -> int:
     """PING every axis (again every 0.5 s until they answer) and return the SEQ of the last
     parameter set they accepted (from their AXIS_E2E answers; the largest if they differ)."""
-    db = dbc.database()
-    ping = db.get_message_by_name("PING")
-    e2e = {m.frame_id: n for n, m in dbc.families()["AXIS_E2E"].items()}
-    seqs: dict[int, int] = {}
-    drain(bus)
-    t_end = time.monotonic() + timeout_s
-    next_ping = 0.0
-    while len(seqs) < 3 and time.monotonic() < t_end:
-        if not seqs and time.monotonic() >= next_ping:
-            bus.send(can.Message(arbitration_id=ping.frame_id, data=ping.encode({"TARGET": 0}),
-                                 is_extended_id=False))
-            next_ping = time.monotonic() + 0.5
-        msg = receive(bus, 0.05)
-        if msg is not None and msg.arbitration_id in e2e:
-            seqs[e2e[msg.arbitration_id]] = int(db.decode_message(msg.arbitration_id,
-                                                                  bytes(msg.data))["SEQ"])
-    if not seqs:
+    reports = e2e_reports(bus, timeout_s, ping_every_s=0.5)
+    if not reports:
         raise NoAnswer(f"no axis answered PING within {timeout_s:g} s")
-    return max(seqs.values())
+    return max(r["last_seq"] for r in reports.values())
 
 
 def send(bus: can.BusABC, cmd: ImpedanceCommand, seq: int | None = None,

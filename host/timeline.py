@@ -64,6 +64,22 @@ class TickView:
     frames: list[tuple[int, int, str, int]]
 
 
+def longest_tick(boards: dict, t_from: int = 0,
+                 t_to: int | None = None) -> tuple[int, int] | None:
+    """(timer edge, node) of the tick with the most busy T-states among those whose edge lies
+    at or after ``t_from`` and whose period ends by ``t_to`` (None: any), or None."""
+    best = None
+    for node, board in boards.items():
+        budget = board.config.budget_t
+        for t in board.ticks:
+            if t.busy_t is None or t.edge_t < t_from or \
+                    (t_to is not None and t.edge_t + budget > t_to):
+                continue
+            if best is None or t.busy_t > best[0]:
+                best = (t.busy_t, t.edge_t, node)
+    return None if best is None else (best[1], best[2])
+
+
 def tick_view(waves: Waves, edge_t: int, title: str) -> TickView:
     """The period of ``waves`` that starts at the timer edge ``edge_t`` (the boards' timer
     period: longer than the budget where a report stretched it to measure a long tick)."""
@@ -92,11 +108,10 @@ def tick_view(waves: Waves, edge_t: int, title: str) -> TickView:
 
 def plot(views: list[TickView], path: Path, clock_hz: int) -> Path:
     """The views one above the other, one row per axis board and one for the bus."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.patches import Patch
+
+    from .figures import save_with_legend  # (it puts matplotlib on the Agg backend)
 
     fig, axes = plt.subplots(len(views), 1, figsize=(15, 3.4 * len(views)), squeeze=False)
     for ax, v in zip(axes[:, 0], views, strict=True):
@@ -142,10 +157,4 @@ def plot(views: list[TickView], path: Path, clock_hz: int) -> Path:
     handles = [Patch(color=c, label=k) for k, c in KINDS.items()]
     handles += [Patch(color="#333333", label="supervisor frame"),
                 Patch(color="white", ec="black", label="| tick done")]
-    fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8,
-               frameon=False)
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_with_legend(fig, handles, path, dpi=130)

@@ -266,10 +266,10 @@ def write(trials: list[Trial], out: Path) -> list[Path]:
 def plot(trials: list[Trial], path: Path) -> Path:
     """One panel per rate and case: the rig's held (filled) and not held (×) points over the
     float law's held region at that rate (shaded) and the continuous law's (outlined)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    from .figures import save_with_legend  # (it puts matplotlib on the Agg backend)
 
     rates = sorted({t.rate_hz for t in trials if t.engine != "continuous"})
     fig, axes = plt.subplots(len(CASES), len(rates), figsize=(4.2 * len(rates), 7.2),
@@ -297,7 +297,7 @@ def plot(trials: list[Trial], path: Path) -> Path:
                         ha="center", va="center", fontsize=9, color="#c44e52",
                         bbox=dict(facecolor="white", alpha=0.85, edgecolor="none"))
             if box is not None:
-                ax.add_patch(matplotlib.patches.Rectangle(
+                ax.add_patch(Rectangle(
                     (0, box.b_min), box.k_max, box.b_max - box.b_min, fill=False,
                     edgecolor="#2a7f3f", lw=1.5, ls="--", zorder=2))
             ax.set_title(f"{rate:g} Hz, {'free space' if case == 'free' else 'on the wall'}",
@@ -315,13 +315,7 @@ def plot(trials: list[Trial], path: Path) -> Path:
                           label="float law, continuous time: held"),
                plt.Line2D([], [], ls="--", color="#2a7f3f",
                           label="rig: largest box held in both cases (accepted)")]
-    fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8,
-               frameon=False)
-    fig.tight_layout(rect=(0, 0, 1, 0.94))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_with_legend(fig, handles, path, dpi=120, top=0.94)
 
 
 STANDARD_RATES = (25, 50, 100)

@@ -1739,6 +1739,7 @@ test_entry:
         ld ix, (tc_ix)
         ld hl, (tc_hl)
         ld de, (tc_de)
+        ld b, d                         ; B = the high byte of DE too (mulk's table page)
         call tc_jump
         ld (tc_out_hl), hl
         ld (tc_out_de), de

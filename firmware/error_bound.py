@@ -39,7 +39,7 @@ def bound_lsb(axis: int, rate_hz: int = DEFAULT_RATE_HZ) -> float:
     c = golden.AxisConstants(rate_hz=rate_hz)
     # sin/cos: table and interpolation rounding (2 × ½ LSB; the +1 clamp is 1 LSB) and the
     # linear-interpolation error h²/8 · max|sin″|
-    eps_s = 2.0**-15 + (math.pi / 2048) ** 2 / 8
+    eps_s = 2.0**-15 + (math.pi / 2 / golden.SIN_STEPS) ** 2 / 8
     eps_cc = 2 * eps_s + 2.0**-16
     eps_rc = R_MAX * eps_s + 2.0**-15
     eps_x = R_MAX * eps_cc

@@ -4,6 +4,7 @@ formats). The output is written at build time and never edited by hand."""
 
 from __future__ import annotations
 
+from itertools import pairwise
 from pathlib import Path
 
 from impctl.protocol import dbc
@@ -84,12 +85,44 @@ def render(extra: dict[str, int] | None = None, rate_hz: int | None = None) -> s
     return "".join(lines)
 
 
-def render_tables() -> str:
-    """ROM tables whose one definition is in the golden model (sin quarter wave)."""
-    from .golden import SIN_TABLE
+MULK_CONSTANTS = ("CW_Q", "CR_Q", "DAC_K1", "DAC_K2", "DAC_K3", "GP0_Q")
+"""The build constants the law multiplies by (math.asm mulk): each gets its product tables."""
+
+
+def mulk_tables(k: int) -> list[list[int]]:
+    """Six 256-byte pages for ``mulk`` with the constant k (0 < k < 2^15): bytes 0..2 of
+    k·x for an unsigned low byte x, then bytes 0..2 of k·x for a signed high byte x (two's
+    complement, 24 bits), so that k·(256 h + l) = TL[l] + 256 TH[h] exactly."""
+    if not 0 < k < 1 << 15:
+        raise ValueError(f"constant {k} is out of mulk's range (1..32767)")
+    lo = [k * x for x in range(256)]
+    hi = [(k * (x - 256 if x >= 128 else x)) & 0xFFFFFF for x in range(256)]
+    return [[(v >> (8 * b)) & 0xFF for v in vals] for vals in (lo, hi) for b in range(3)]
+
+
+def _mulk_lines(extra: dict[str, int]) -> list[str]:
+    lines = []
+    for name in MULK_CONSTANTS:
+        if name not in extra:
+            continue
+        lines += [f"; k x for k = {name} = {extra[name]} (math.asm mulk): TL bytes 0..2, "
+                  "TH bytes 0..2\n", "        DS (256 - ($ & 255)) & 255, 0FFh\n",
+                  f"mktab_{name.lower()}:\n"]
+        for page in mulk_tables(extra[name]):
+            for i in range(0, 256, 16):
+                lines.append("        DB " + ", ".join(str(v) for v in page[i:i + 16]) + "\n")
+        lines.append(f"MK_{name:<25} EQU mktab_{name.lower()} >> 8\n")
+    return lines
+
+
+def render_tables(extra: dict[str, int] | None = None) -> str:
+    """ROM tables whose one definition is in the golden model (sin quarter wave) or in the
+    build's constants (``extra``: the products by a constant)."""
+    from .golden import SIN_STEPS, SIN_TABLE
 
     lines = [HEADER.replace("impctl.inc", "tables.inc"),
-             "; sin(i * pi / 2048) in Q1.15 for i = 0..1024, +1 saturated to 32767, and a guard\n",
+             f"; sin(i * pi / {2 * SIN_STEPS}) in Q1.15 for i = 0..{SIN_STEPS}, the last saturated "
+             "to 32767, and a guard\n",
              "sin_table:\n"]
     for i in range(0, len(SIN_TABLE), 8):
         lines.append("        DW " + ", ".join(str(v) for v in SIN_TABLE[i:i + 8]) + "\n")
@@ -115,6 +148,7 @@ def render_tables() -> str:
         lines.append("        DB " + ", ".join(str(v) for v in table[i:i + 16]) + "\n")
     lines.extend(_mul_table_lines())
     lines.extend(_sin_interp_lines())
+    lines.extend(_mulk_lines(extra or {}))
     return "".join(lines)
 
 
@@ -167,19 +201,23 @@ def _mul_table_lines() -> list[str]:
 
 
 def sin_interp(f: int, d: int) -> int:
-    """(d * f + 8) >> 4, the sine interpolation step of golden.sin16 (d = T[i+1] - T[i])."""
-    return (d * f + 8) >> 4
+    """(d * f + 2) >> 2, the sine interpolation step of golden.sin16 (d = T[i+1] - T[i])."""
+    return (d * f + 2) >> 2
 
 
 def _sin_interp_lines() -> list[str]:
-    """si_tab[64 f + d] = (d * f + 8) >> 4 for f = 0..15, d = 0..63: 4 page-aligned pages, so
-    that the address is (si_tab >> 8) + (f >> 2) : ((f & 3) << 6) | d."""
-    lines = ["; sine interpolation (d * f + 8) >> 4 at si_tab + 64 f + d (f = 0..15, d = 0..63)\n",
+    """One page-aligned page indexed by (f << 4) | d (f = 0..3, d = 0..15: the table's steps are
+    at most 13): si_tab + i = (d f + 2) >> 2 for sin16, si_tab + 64 + i = d f for sin17."""
+    from .golden import SIN_TABLE
+
+    steps = max(b - a for a, b in pairwise(SIN_TABLE))
+    assert steps < 16, "sine table steps must fit the interpolation index"
+    lines = ["; sine interpolation: si_tab + (f << 4 | d) = (d f + 2) >> 2, si_tab + 64 + "
+             "(f << 4 | d) = d f\n",
              "        DS (256 - ($ & 255)) & 255, 0FFh\n", "si_tab:\n"]
-    for f in range(16):
-        row = [sin_interp(f, d) for d in range(64)]
-        for i in range(0, 64, 16):
-            lines.append("        DB " + ", ".join(str(v) for v in row[i:i + 16]) + "\n")
+    for table in (sin_interp, lambda f, d: d * f):
+        for f in range(4):
+            lines.append("        DB " + ", ".join(str(table(f, d)) for d in range(16)) + "\n")
     return lines
 
 
@@ -201,5 +239,5 @@ def write(out_dir: Path, extra: dict[str, int] | None = None,
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "impctl.inc"
     path.write_text(render(extra, rate_hz))
-    (out_dir / "tables.inc").write_text(render_tables())
+    (out_dir / "tables.inc").write_text(render_tables(extra))
     return path

@@ -49,45 +49,50 @@ def s16(v: int) -> int:
 
 
 # ---- sin/cos ------------------------------------------------------------------------------
-SIN_TABLE = [min(32767, round(32768 * math.sin(i * math.pi / 2048))) for i in range(1025)]
-SIN_TABLE.append(SIN_TABLE[1024])
+SIN_STEPS = 4096
+"""Steps of the quarter-wave table: 2 angle bits are interpolated (16-bit binary angles)."""
+SIN_TABLE = [min(32767, round(32768 * math.sin(i * math.pi / 2 / SIN_STEPS)))
+             for i in range(SIN_STEPS + 1)]
+SIN_TABLE.append(SIN_TABLE[SIN_STEPS])
 
 
-def sin16(a: int) -> int:
-    """sin of a 16-bit binary angle, Q1.15: quarter-wave table of 1024 steps, linear
-    interpolation on the 4 low bits (rounded), sign by quadrant."""
+def _sin_parts(a: int) -> tuple[int, int, int, bool]:
+    """(T[i], d = T[i+1] − T[i], f, negative): the table entry below the angle within its
+    quadrant, the step to the next, the 2 interpolated bits and the sign."""
     a &= 0xFFFF
     quad, w = a >> 14, a & 0x3FFF
     if quad & 1:
         w = 0x4000 - w
-    i, f = w >> 4, w & 15
-    base = SIN_TABLE[i]
-    s = base + (((SIN_TABLE[i + 1] - base) * f + 8) >> 4)
-    return -s if quad & 2 else s
+    i, f = w >> 2, w & 3
+    return SIN_TABLE[i], SIN_TABLE[i + 1] - SIN_TABLE[i], f, bool(quad & 2)
+
+
+def sin16(a: int) -> int:
+    """sin of a 16-bit binary angle, Q1.15: quarter-wave table of 4096 steps, linear
+    interpolation on the 2 low bits (rounded), sign by quadrant."""
+    t, d, f, neg = _sin_parts(a)
+    s = t + ((d * f + 2) >> 2)
+    return -s if neg else s
 
 
 def cos16(a: int) -> int:
     return sin16((a + 0x4000) & 0xFFFF)
 
 
-def sin19(a: int) -> int:
-    """sin16 before its final rounding: the interpolation kept in Q1.19 (T[i]·16 + d·f)."""
-    a &= 0xFFFF
-    quad, w = a >> 14, a & 0x3FFF
-    if quad & 1:
-        w = 0x4000 - w
-    i, f = w >> 4, w & 15
-    v = SIN_TABLE[i] * 16 + (SIN_TABLE[i + 1] - SIN_TABLE[i]) * f
-    return -v if quad & 2 else v
+def sin17(a: int) -> int:
+    """sin16 before its final rounding: the interpolation kept in Q1.17 (T[i]·4 + d·f)."""
+    t, d, f, neg = _sin_parts(a)
+    v = t * 4 + d * f
+    return -v if neg else v
 
 
-def cos19(a: int) -> int:
-    return sin19((a + 0x4000) & 0xFFFF)
+def cos17(a: int) -> int:
+    return sin17((a + 0x4000) & 0xFFFF)
 
 
 def half_sum15(a: int, b: int) -> int:
-    """(a + b) / 2 of two Q1.19 values, rounded (half up) to Q1.15 and saturated."""
-    return sat16((a + b + 16) >> 5)
+    """(a + b) / 2 of two Q1.17 values, rounded (half up) to Q1.15 and saturated."""
+    return sat16((a + b + 4) >> 3)
 
 
 # ---- constants the firmware is built with ----------------------------------------------------
@@ -342,8 +347,8 @@ def geometry(inp: TickInputs, c: AxisConstants, t: TickTrace) -> int:
     # interpolations: one rounding each instead of three (X is the error that hills amplify)
     th, ph = inp.th & 0xFFFF, inp.ph & 0xFFFF
     dif, tot = (th - ph) & 0xFFFF, (th + ph) & 0xFFFF
-    t.cc = half_sum15(cos19(dif), cos19(tot))
-    t.cs = half_sum15(sin19(tot), sin19(dif))
+    t.cc = half_sum15(cos17(dif), cos17(tot))
+    t.cs = half_sum15(sin17(tot), sin17(dif))
     t.rc = rnd16s(r * t.c_ph, 15)
     t.x = [r * t.cc, r * t.cs, c.h_q29 + r * t.s_ph]
     return r

@@ -9,8 +9,9 @@ from __future__ import annotations
 CLOCK_HZ = 2_000_000
 """Default CPU clock (the paper's 2 MHz Z-80)."""
 
-ROM_START, ROM_SIZE = 0x0000, 0x4000
-"""16 KiB of EPROM (two 2764s)."""
+ROM_START, ROM_SIZE = 0x0000, 0x8000
+"""32 KiB of EPROM (two 27128s): the tables that replace arithmetic (quarter squares, a
+4096-step sine quarter wave, CRC-8) need more than 16 KiB."""
 RAM_START, RAM_SIZE = 0x8000, 0x1000
 """4 KiB of static RAM."""
 STACK_TOP = RAM_START + RAM_SIZE
@@ -63,8 +64,8 @@ CAN_RX_FIFO_DEPTH = 16
 A whole parameter set (ten records and a COMMIT, back to back: about 2 900 T at 1 Mbit/s)
 must fit while the receive handler checks each frame (about 1 300 T)."""
 
-VECTOR_PAGE = 0x3F
-"""I register value: the vector table lives at 0x3F00 in ROM."""
+VECTOR_PAGE = (ROM_START + ROM_SIZE) // 256 - 1
+"""I register value: the vector table lives in the last page of ROM (0x7F00)."""
 VECTORS = {"VEC_TIMER": 0x00, "VEC_CAN_RX": 0x02, "VEC_CAN_TX": 0x04}
 """Vector bytes the devices put on the bus in the IM 2 acknowledge (priority: this order)."""
 

@@ -71,26 +71,26 @@ law_x_ph:
 law_x_pr:                               ; cc, cs by the product-to-sum identities:
         ld hl, (in_th)                  ; cos phi cos theta = (cos(th-ph) + cos(th+ph)) / 2,
         ld de, (in_ph)                  ; cos phi sin theta = (sin(th+ph) + sin(th-ph)) / 2,
-        or a                            ; from the unrounded Q1.19 interpolations
+        or a                            ; from the unrounded Q1.17 interpolations
         sbc hl, de
         ld (v_d), hl                    ; th - ph
         ld hl, (in_th)
         add hl, de
         ld (v_d+2), hl                  ; th + ph
         ld hl, (v_d)
-        call cos19
+        call cos17
         ld (v_t32), hl
         ld (v_t32+2), a
         ld hl, (v_d+2)
-        call cos19
+        call cos17
         call half_sum15
         ld (v_cc), hl
         ld hl, (v_d+2)
-        call sin19
+        call sin17
         ld (v_t32), hl
         ld (v_t32+2), a
         ld hl, (v_d)
-        call sin19
+        call sin17
         call half_sum15
         ld (v_cs), hl
         ; X = (r cc, r cs, h + r sin phi), Q3.29
@@ -329,8 +329,8 @@ law_pre:
         ld (v_rc), hl
 pre_no_rc:
         ld hl, (in_dq)                  ; omega = rnd8(dq CW_Q) (2^-12 rad/s)
-        ld de, CW_Q
-        call mul16s
+        ld b, MK_CW_Q
+        call mulk
         call rnd8
         ex de, hl
         ld hl, (v_rc)                   ; v = rnd13(lever omega): lever r cos(phi) or r
@@ -344,8 +344,8 @@ pre_lev:
         jr pre_v
 pre_v3:
         ld hl, (in_dq)                  ; v = rnd8(dq CR_Q)
-        ld de, CR_Q
-        call mul16s
+        ld b, MK_CR_Q
+        call mulk
         call rnd8
 pre_v:
         ld (v_v), hl
@@ -370,8 +370,8 @@ law_dmp:
         and FLAG_GRAVITY
         ret z
         ld hl, (v_cph)
-        ld de, GP0_Q
-        call mul16s
+        ld b, MK_GP0_Q
+        call mulk
         ld (v_grv), hl
         ld (v_grv+2), de
         ret
@@ -489,20 +489,20 @@ law_tau:        ; to DAC counts
         cp 1
         jr nz, law_tau2
         call rnd12
-        ld de, DAC_K1
+        ld b, MK_DAC_K1
         jr law_dac
 law_tau2:
         cp 2
         jr nz, law_tau3
         call rnd13
-        ld de, DAC_K2
+        ld b, MK_DAC_K2
         jr law_dac
 law_tau3:
         call rnd14
-        ld de, DAC_K3
+        ld b, MK_DAC_K3
 law_dac:
         ld (v_tau16), hl
-        call mul16s
+        call mulk
         call rnd16
         ld de, 4096
         call clamp16            ; |counts| <= 4096 first, so that the change below fits
@@ -706,9 +706,9 @@ add32_v:
         ret
 
 ; ---------------------------------------------------------------------------------------------
-; half_sum15 -- HL = (A:HL + the 24-bit value at v_t32 + 16) >> 5: the mean of two Q1.19
+; half_sum15 -- HL = (A:HL + the 24-bit value at v_t32 + 4) >> 3: the mean of two Q1.17
 ;   values, rounded half up to Q1.15 (golden.half_sum15). The table tops out at 32767, so
-;   |each| <= 2^19 - 16 and the result always fits s16 (golden's saturation never acts).
+;   |each| <= 131068 and the result always fits s16 (golden's saturation never acts).
 ;   clobbers: AF, B, DE;  T-states: about 130
 ; ---------------------------------------------------------------------------------------------
 half_sum15:
@@ -716,16 +716,17 @@ half_sum15:
         ld de, (v_t32)
         add hl, de
         ld a, (v_t32+2)
-        adc a, b                        ; A:HL = the sum (|sum| <= 2^20)
-        ld de, 16
+        adc a, b                        ; A:HL = the sum (|sum| <= 2^18)
+        ld de, 4
         add hl, de
-        adc a, 0                        ; + 2^4
-        add hl, hl                      ; (A:HL << 3) >> 8 = A:HL >> 5: bits 20..5 of the
-        rla                             ; sum, in A:H
-        add hl, hl
-        rla
-        add hl, hl
-        rla
-        ld l, h
-        ld h, a
+        adc a, 0                        ; + 2^2
+        sra a                           ; A:HL >> 3: bits 17..3 of the sum, in HL
+        rr h
+        rr l
+        sra a
+        rr h
+        rr l
+        sra a
+        rr h
+        rr l
         ret

@@ -148,6 +148,43 @@ mq3:  ld a,e
         ret
 
 ; ---------------------------------------------------------------------------------------------
+; mulk -- signed 16-bit x times a build constant k (0 < k < 2^15) by table: for
+;   x = 256 h + l (h signed, l unsigned), k x = TL[l] + 256 TH[h], with TL, TH the constant's
+;   six generated pages (bytes 0..2 of k l, then of k h; generate.mulk_tables). Exact: the
+;   same DE:HL as mul16s with DE = k.
+;   in:       HL = x, B = MK_<constant> (the page of its TL byte 0)
+;   out:      DE:HL = k x
+;   clobbers: AF, BC
+;   T-states: 144 including the CALL
+; ---------------------------------------------------------------------------------------------
+mulk:
+        ld a,h                  ; A = h
+        ld h,b                  ; HL -> TL0[l]
+        ld e,(hl)               ; E = byte 0
+        inc h
+        ld c,(hl)               ; C = TL1[l]
+        inc h
+        ld b,(hl)               ; B = TL2[l]
+        ld l,a
+        inc h                   ; HL -> TH0[h]
+        ld a,c
+        add a,(hl)
+        ld c,a                  ; C = byte 1
+        inc h
+        ld a,b
+        adc a,(hl)
+        ld b,a                  ; B = byte 2
+        inc h
+        ld a,(hl)
+        adc a,0
+        ld d,a                  ; D = byte 3
+        ld a,e
+        ld e,b
+        ld l,a
+        ld h,c
+        ret
+
+; ---------------------------------------------------------------------------------------------
 ; sq16 -- square of a signed 16-bit value by three table squares: for u = |x| = 256 h + l,
 ;   u*u = 65792 h*h + 257 l*l - 256 (h - l)^2 (the squares m*m from mq_tab's S0, parity 0).
 ;   in:       HL = x
@@ -528,44 +565,45 @@ c16_neg:
         ret
 
 ; ---------------------------------------------------------------------------------------------
-; sin19 / cos19 -- sine and cosine of a 16-bit binary angle before the final rounding, in Q1.19
-;   (golden.sin19): T[i] 16 + d f on sin_table, d = T[i+1] - T[i], f the 4 low bits of the
-;   angle within the quadrant, negated in the negative half.
+; sin17 / cos17 -- sine and cosine of a 16-bit binary angle before the final rounding, in Q1.17
+;   (golden.sin17): T[i] 4 + d f on sin_table, d = T[i+1] - T[i] (0..13), f the 2 low bits of
+;   the angle within the quadrant (d f read from si_tab + 64), negated in the negative half.
 ;   in:       HL = angle
-;   out:      A:HL = the value, 24-bit signed (|v| <= 2^19)
+;   out:      A:HL = the value, 24-bit signed (|v| <= 131068)
 ;   clobbers: AF, BC, DE
-;   T-states: about 330 to 430, including the CALL
+;   T-states: see `impctl cycles` (routine "sin17"); about 280 including the CALL
 ; ---------------------------------------------------------------------------------------------
-cos19:
+cos17:
         ld a,h
         add a,40h
         ld h,a                  ; cos a = sin (a + quarter turn)
-sin19:
+sin17:
         ld c,h                  ; C bit 7: negative half, bit 6: descending quadrant
         ld a,h
         and 3Fh
         ld h,a                  ; HL = w
         bit 6,c
-        jr z,s19_fwd
+        jr z,s17_fwd
         xor a
         sub l
         ld l,a
         ld a,40h
         sbc a,h
-        ld h,a                  ; w = 4000h - w
-s19_fwd:
+        ld h,a                  ; w = 4000h - w  (1 .. 4000h)
+s17_fwd:
         ld a,l
-        and 0Fh
-        ld b,a                  ; B = f
+        and 3
+        rrca
+        rrca
+        rrca
+        rrca
+        or 40h
+        ld b,a                  ; B = 64 + (f << 4): the d f half of si_tab
         ld a,l
-        and 0F0h
+        and 0FCh
+        ld l,a
         srl h
-        rra
-        srl h
-        rra
-        srl h
-        rra
-        ld l,a                  ; HL = 2 i
+        rr l                    ; HL = 2 i
         ld de,sin_table
         add hl,de
         ld e,(hl)
@@ -573,46 +611,21 @@ s19_fwd:
         ld d,(hl)               ; DE = T[i]
         inc hl
         ld a,(hl)
-        sub e                   ; A = d (0..51: the low bytes suffice)
-        push de
-        ld e,a
-        ld d,0                  ; DE = d
-        ld hl,0
-        srl b
-        jr nc,s19_b1
-        add hl,de
-s19_b1:
-        sla e                   ; d <<= 1 (at most 408: E, D carry)
-        rl d
-        srl b
-        jr nc,s19_b2
-        add hl,de
-s19_b2:
-        sla e
-        rl d
-        srl b
-        jr nc,s19_b3
-        add hl,de
-s19_b3:
-        sla e
-        rl d
-        srl b
-        jr nc,s19_b4
-        add hl,de
-s19_b4:
-        ex de,hl                ; DE = d f
-        pop hl                  ; HL = T[i]
+        sub e                   ; A = d (0..13: the low bytes suffice)
+        or b
+        ld l,a
+        ld h,si_tab >> 8
+        ld b,(hl)               ; B = d f
+        ex de,hl                ; HL = T[i]
         xor a
         add hl,hl
         rla
         add hl,hl
-        rla
-        add hl,hl
-        rla
-        add hl,hl
-        rla                     ; A:HL = 16 T[i]
+        rla                     ; A:HL = 4 T[i]
+        ld e,b
+        ld d,0
         add hl,de
-        adc a,0                 ; + d f
+        adc a,d                 ; + d f
         bit 7,c
         ret z
         ld b,a                  ; negative half: A:HL = -A:HL
@@ -628,15 +641,15 @@ s19_b4:
 
 ; ---------------------------------------------------------------------------------------------
 ; sin16 / cos16 -- sine and cosine of a 16-bit binary angle (65536 = one turn), Q1.15, exactly
-;   golden.sin16 / cos16: quarter-wave table sin_table of 1024 steps (+1 guard), linear
-;   interpolation on the 4 low bits f of the angle within the quadrant, the step
-;   (d f + 8) >> 4 (d = T[i+1] - T[i], 0..51) read from the generated si_tab; +1 saturates
-;   to 32767. No static RAM.
+;   golden.sin16 / cos16: quarter-wave table sin_table of 4096 steps (+1 guard), linear
+;   interpolation on the 2 low bits f of the angle within the quadrant, the step
+;   (d f + 2) >> 2 (d = T[i+1] - T[i], 0..13) read from the generated si_tab; the last entry
+;   saturates to 32767. No static RAM.
 ;   in:       HL = angle
 ;   out:      HL = sin (or cos)
 ;   clobbers: AF, BC, DE
-;   T-states: sin16 199 to 336, cos16 214 to 351, including the CALL (measured; low: f = 0,
-;             high: descending quadrant and negative half)
+;   T-states: see `impctl cycles` (routine "sin16"); about 200 (f = 0) to 270 including the
+;             CALL
 ; ---------------------------------------------------------------------------------------------
 cos16:
         ld a,h
@@ -657,20 +670,18 @@ sin16:
         ld h,a                  ; w = 4000h - w  (1 .. 4000h)
 sn_fwd:
         ld a,l
-        and 0Fh
+        and 3
         jr z,sn_exact           ; f = 0 (w = 4000h included): the table entry itself
         rrca
         rrca
-        ld b,a                  ; B = (f & 3) << 6 | f >> 2
+        rrca
+        rrca
+        ld b,a                  ; B = f << 4
         ld a,l
-        and 0F0h
+        and 0FCh
+        ld l,a
         srl h
-        rra
-        srl h
-        rra
-        srl h
-        rra
-        ld l,a                  ; HL = 2 i
+        rr l                    ; HL = 2 i
         ld de,sin_table
         add hl,de               ; HL -> T[i]
         ld e,(hl)
@@ -678,22 +689,16 @@ sn_fwd:
         ld d,(hl)               ; DE = T[i]
         inc hl
         ld a,(hl)
-        sub e
-        ld l,a                  ; d = T[i+1] - T[i] (0..51: the low bytes suffice)
-        ld a,b
-        and 0C0h
-        or l
+        sub e                   ; d = T[i+1] - T[i] (0..13: the low bytes suffice)
+        or b
         ld l,a
-        ld a,b
-        and 3
-        add a,si_tab >> 8
-        ld h,a                  ; HL -> si_tab[64 f + d]
-        ld a,(hl)
+        ld h,si_tab >> 8
+        ld a,(hl)               ; (d f + 2) >> 2
         add a,e
         ld l,a
         adc a,d
         sub l
-        ld h,a                  ; T[i] + (d f + 8) >> 4
+        ld h,a                  ; T[i] + (d f + 2) >> 2
 sn_sign:
         bit 7,c
         ret z
@@ -706,14 +711,8 @@ neg16:                          ; HL = -HL (two's complement);  clobbers: AF
         ld h,a
         ret
 sn_exact:
-        ld a,l
         srl h
-        rra
-        srl h
-        rra
-        srl h
-        rra
-        ld l,a
+        rr l                    ; HL = 2 i (f = 0)
         ld de,sin_table
         add hl,de
         ld a,(hl)

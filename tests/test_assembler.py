@@ -8,6 +8,7 @@ import pytest
 import z80
 from hypothesis import given
 from hypothesis import strategies as st
+from impctl.firmware import hardware
 from impctl.firmware.assembler import AsmError, Assembler
 from impctl.firmware.expr import evaluate
 from intelhex import IntelHex
@@ -175,7 +176,7 @@ def test_build_outputs(tmp_path):
 
     b = build("bringup", tmp_path)
     rom = (tmp_path / "bringup.bin").read_bytes()
-    assert len(rom) == 0x4000 and rom == b.rom
+    assert len(rom) == hardware.ROM_SIZE and rom == b.rom
     ih = IntelHex(str(tmp_path / "bringup.hex"))
     assert all(ih[a] == v for a, v in b.image.memory.items())
     lst = (tmp_path / "bringup.lst").read_text()

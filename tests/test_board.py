@@ -70,8 +70,8 @@ def test_overrun_when_a_tick_outlasts_the_period(assemble, core):
 
 @pytest.mark.parametrize("core", CORES)
 def test_rom_write_is_a_fault_and_leaves_rom_intact(assemble, core):
-    prog = "  org 0\n  ld a, 0x55\n  ld (0x0100), a\n  ld (0x7000), a\n  out (PORT_WDT), a\n" \
-           "  halt\n"
+    prog = ("  org 0\n  ld a, 0x55\n  ld (0x0100), a\n  ld (RAM_START + RAM_SIZE), a\n"
+            "  out (PORT_WDT), a\n  halt\n")
     rom = assemble(prog)
     board = Board(rom, BoardConfig(core=core))
     board.run_until(500)

@@ -39,6 +39,21 @@ def test_mul16s_and_shift_variant_are_exact(h, a, b):
     assert h[1].call("sq16", a).dehl == a * a
 
 
+@settings(max_examples=200, deadline=None)
+@given(st.integers(-(1 << 15), (1 << 15) - 1))
+def test_mulk_equals_the_exact_product_for_every_constant(h, x):
+    """Each build constant's table product (mulk) is the exact k x, as mul16s gives it, in
+    144 T."""
+    from impctl.firmware.generate import MULK_CONSTANTS
+
+    entry_t = h[1].call("neg16").t - 34  # test_entry's own T-states (neg16 takes 34 with RET)
+    for name in MULK_CONSTANTS:
+        k = h[1].sym[name]
+        r = h[1].call("mulk", x & 0xFFFF, h[1].sym["MK_" + name] << 8)
+        assert r.dehl == k * x, name
+        assert r.t - entry_t == 127, name  # 144 with the caller's CALL
+
+
 def test_mul16s_sq16_every_edge_pair(h):
     """Every pair of edge values (the sign, byte and carry boundaries of the byte products)."""
     for a in EDGES16:
@@ -252,12 +267,12 @@ def test_docs_table_is_rendered_from_the_formats():
 
 @settings(max_examples=300, deadline=None)
 @given(st.integers(0, 0xFFFF), st.integers(0, 0xFFFF))
-def test_sin19_and_cos19_equal_golden(h, a, b):
+def test_sin17_and_cos17_equal_golden(h, a, b):
     """The unrounded interpolations behind cos(phi) cos(theta) and cos(phi) sin(theta) (their
     rounded half sums are checked through X in the whole-tick test)."""
     def a_hl(r):  # A:HL as a signed 24-bit value (A is the top byte of AF)
         v = ((r.af >> 8) << 16) | r.hl
         return v - (1 << 24) if v & 0x800000 else v
 
-    assert a_hl(h[1].call("sin19", a)) == golden.sin19(a)
-    assert a_hl(h[1].call("cos19", b)) == golden.cos19(b)
+    assert a_hl(h[1].call("sin17", a)) == golden.sin17(a)
+    assert a_hl(h[1].call("cos17", b)) == golden.cos17(b)

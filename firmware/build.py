@@ -68,24 +68,27 @@ def routine_entries(image: Image) -> dict[int, str]:
 
 
 @lru_cache(maxsize=16)
-def cached(name: str = "bringup", rate_hz: int = DEFAULT_RATE_HZ) -> Build:
-    """A build without outputs on disk, kept per (firmware, rate)."""
-    return build(name, None, rate_hz)
+def cached(name: str = "bringup", rate_hz: int = DEFAULT_RATE_HZ,
+           deadline_period_t: int | None = None) -> Build:
+    """A build without outputs on disk, kept per (firmware, rate, deadline period)."""
+    return build(name, None, rate_hz, deadline_period_t)
 
 
 def build(name: str = "bringup", out_dir: Path | None = None,
-          rate_hz: int = DEFAULT_RATE_HZ) -> Build:
+          rate_hz: int = DEFAULT_RATE_HZ, deadline_period_t: int | None = None) -> Build:
     """Assemble firmware ``name`` for a control rate; with ``out_dir``, write the
-    .bin/.hex/.lst/.sym/.sym.json (and the generated .inc files)."""
-    return build_source(FIRMWARE_DIR / SOURCES[name], out_dir, rate_hz, name)
+    .bin/.hex/.lst/.sym/.sym.json (and the generated .inc files). ``deadline_period_t``
+    (golden.AxisConstants) only for measuring ticks longer than the rate's period."""
+    return build_source(FIRMWARE_DIR / SOURCES[name], out_dir, rate_hz, name, deadline_period_t)
 
 
 def build_source(source: Path, out_dir: Path | None = None, rate_hz: int = DEFAULT_RATE_HZ,
-                 name: str | None = None) -> Build:
+                 name: str | None = None, deadline_period_t: int | None = None) -> Build:
     """Assemble any source with the generated includes available. Outputs (and a copy of the
     generated includes) are written to ``out_dir`` only when assembly succeeds."""
     name = name or Path(source).stem
-    extra = golden.constants_for_include(golden.AxisConstants(rate_hz=int(rate_hz)))
+    extra = golden.constants_for_include(golden.AxisConstants(
+        rate_hz=int(rate_hz), deadline_period_t=deadline_period_t))
     with tempfile.TemporaryDirectory() as tmp:
         generate.write(Path(tmp), extra, int(rate_hz))
         image = Assembler(include_dirs=[Path(tmp)]).assemble_file(source)

@@ -102,6 +102,9 @@ class AxisConstants:
 
     rate_hz: int
     arm: ArmParams = DEFAULT_ARM
+    deadline_period_t: int | None = None
+    """The period the partial deadline is placed in (None: the rate's): a longer one only for
+    measuring a tick's full work at a rate it does not fit (``impctl cycles``)."""
 
     @property
     def h_q29(self) -> int:
@@ -151,7 +154,7 @@ class AxisConstants:
         what the rest of the tick needs (safety.PART_RESERVE_T)."""
         from .safety import PART_RESERVE_T
 
-        return max(1, (self.budget_t - PART_RESERVE_T) // 16)
+        return max(1, ((self.deadline_period_t or self.budget_t) - PART_RESERVE_T) // 16)
 
     @staticmethod
     def tau_shift(axis: int) -> int:

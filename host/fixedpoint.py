@@ -216,7 +216,9 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     its PORT_TICK_DONE write, halted T-states excluded. When a workload's run at the rate
     overruns (a tick outlasts the period: the firmware then runs ticks back to back and goes
     to its safe set), its ticks are measured again with the boards' timer period stretched
-    (``measured_period_t``) until none overruns — same ROM, same traffic per tick — so that
+    (``measured_period_t``) until none overruns — same ROM (the default build's partial
+    deadline placed in the stretched period, as ``cached(..., deadline_period_t)`` builds it,
+    so that a tick is not cut short by the rate's deadline), same traffic per tick — so that
     ``busy_t`` is the true work of one tick even when it exceeds the period; ``overruns``
     (timer edges that found a tick still running or a request unserved) and
     ``ticks_overrun`` always come from the run at the rate. ``fits``: no overrun at the rate
@@ -227,6 +229,7 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     tick ended on the safe set (``safe_measured`` ≠ 0, ``measured_on_safe_set``), its figures
     are not the workload's full work.
     """
+    own_build = fw is None
     fw = fw or cached("axis", rate_hz)
     budget = round(clock_hz / fw.rate_hz)
     out = {"clock_hz": clock_hz, "rate_hz": fw.rate_hz, "budget_t": budget, "core": core,
@@ -247,7 +250,10 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
             if period >= 8 * budget and longest < period:
                 break  # the ticks fit this period and still do not complete: see "faults"
             period = max(2 * period, -(-longest * 5 // 4 // budget) * budget)
-            run = _run_workload(fw, wl, s, period, *args)
+            # the same ROM but for its partial deadline, placed in the stretched period: the
+            # law's full work, not a fallback to the safe set at the rate's deadline
+            fw_p = cached("axis", fw.rate_hz, period) if own_build else fw
+            run = _run_workload(fw_p, wl, s, period, *args)
             late += run.pop("late_deliveries")
             rec = run.pop("recorded", None)
         if rec is not None:

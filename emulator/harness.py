@@ -21,20 +21,19 @@ def _u16(v: int) -> bytes:
 def feed_tick(board: Board, edge_t: int, node: int, others: dict[int, int],
               tick: int = 0) -> None:
     """The bus traffic of a healthy rig around one timer edge, for a board on its own: the
-    other axes' JOINT_STATE frames (at about the times the rig's bus delivers them) and the
-    supervisor's HEARTBEAT, so that the axis waits no longer than in the rig and stays armed."""
+    other axes' JOINT_STATE frames of tick ``tick`` (sealed as the axes send them, at about
+    the times the rig's bus delivers them) and the supervisor's HEARTBEAT, so that the axis
+    waits no longer than in the rig and stays armed."""
     from impctl.protocol import dbc
+    from impctl.protocol.codec import joint_state
 
-    fam = dbc.families()["JOINT_STATE"]
     hb = dbc.message("HEARTBEAT")
     board.deliver(can.Message(arbitration_id=hb.frame_id, data=bytes([tick & 0xFF, 0]),
                               is_extended_id=False), at_t=edge_t - 8000)  # COUNTER: the tick
     for i, (other, count) in enumerate(sorted(others.items())):
         if other == node:
             continue
-        data = _u16(count) + bytes(4)
-        board.deliver(can.Message(arbitration_id=fam[other].frame_id, data=data,
-                                  is_extended_id=False), at_t=edge_t + 400 + 250 * i)
+        board.deliver(joint_state(other, count, 0, tick), at_t=edge_t + 400 + 250 * i)
 
 
 @dataclass
@@ -119,7 +118,7 @@ class AxisHarness:
         b = self.board
         b.run_until(b._next_edge - 9000)  # idle, before the next timer edge
         own = (inp.th, inp.ph, inp.rho)[self.node - 1]
-        self._tick = (self._tick + 1) & 0xFF  # one heartbeat per tick, counting as one sender
+        self._tick = (self._tick + 1) & 0xFF  # one heartbeat and a new TICK per tick
         feed_tick(b, b._next_edge, self.node, others, self._tick)
         b.run_until(b._next_edge - 16)
         self.poke("safe", b"\x00")  # armed (the harness sets the parameters directly)
@@ -142,7 +141,7 @@ class AxisHarness:
 
     def _feed_partials(self, inp: golden.TickInputs, params: golden.ParamSet) -> None:
         """The other axes' PARTIAL frames of the coming tick, as the golden model computes them
-        from the same joint counts (TICK 0, as feed_tick's joint states carry): they reach the
+        from the same joint counts (the TICK of feed_tick's joint states): they reach the
         board when its own PARTIAL has gone out, as on the rig's bus (the axes finish their
         shares at about the same time)."""
         from impctl.protocol import dbc
@@ -156,7 +155,8 @@ class AxisHarness:
         frames = []
         for m, msg in sorted(fam.items()):
             if m != self.node:
-                body = b"".join(_u16(v) for v in golden.partial(m, t.x, params, c)) + bytes(1)
+                body = b"".join(_u16(v) for v in golden.partial(m, t.x, params, c)) + \
+                    bytes([self._tick])
                 frames.append(can.Message(arbitration_id=msg.frame_id, is_extended_id=False,
                                           data=body + bytes([crc8(msg.frame_id, body + set_id)])))
         own = fam[self.node].frame_id

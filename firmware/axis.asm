@@ -18,7 +18,8 @@ CMD_DEADLINE    EQU (CLOCK_HZ_K * 1000 / RATE_HZ - CMD_STEP_T) / 16 ; tick time 
                                         ; no command step starts (it would reach the edge)
 CMD_DEADLINE_SHORT EQU (CLOCK_HZ_K * 1000 / RATE_HZ - CMD_STEP_SHORT_T) / 16 ; the same, for
                                         ; a step that is not a hill record's
-CQ_DEPTH        EQU 16                  ; command queue entries (a power of two)
+CQ_DEPTH        EQU 32                  ; command queue entries (a power of two, at most 32):
+                                        ; two whole sets back to back (22 frames) fit
 
 ; ---- RAM ---------------------------------------------------------------------------------------
 node_id         EQU RAM_START + 0x00    ; byte
@@ -117,7 +118,9 @@ c_stage         EQU cq_head + 4         ; byte: stage of the COMMIT at the head 
 hb_last         EQU c_stage + 1         ; byte: COUNTER of the last HEARTBEAT
 hb_hist         EQU hb_last + 1         ; byte: the last eight heartbeats, bit set = a break
 hb_broken       EQU hb_hist + 1         ; byte: the bits set in hb_hist
-RAM_CLEAR       EQU hb_broken + 1 - RAM_START
+js_raw          EQU hb_broken + 1       ; 8 bytes: the JOINT_STATE frame being checked (ISR)
+js_bad          EQU js_raw + 8          ; byte: joint states refused (DLC, CRC, TICK; saturating)
+RAM_CLEAR       EQU js_bad + 1 - RAM_START
 
         ORG ROM_START
 reset:
@@ -224,10 +227,10 @@ main_cmd:                               ; command frames wait: one step, if it e
         ld l, a
         add a, a
         add a, a
-        add a, l
-        add a, a
+        add a, l                        ; 5 i (at most 155)
         ld l, a
         ld h, 0
+        add hl, hl                      ; 10 i
         ld bc, cq_buf
         add hl, bc
         ld a, (hl)                      ; k of the head frame
@@ -318,8 +321,16 @@ tick_slot:
         ld (tx_buf + OFS_JOINT_STATE_TICK), a
         ld a, (overruns)
         ld (tx_buf + OFS_JOINT_STATE_FLAGS), a
+        xor a
+        ld (tx_buf + 6), a
         ld hl, ID_JOINT_STATE_BASE
         call node_id_plus
+        push hl
+        ld bc, tx_buf
+        call crc8_frame                 ; E2E: CRC-8 over the identifier and bytes 0..6
+        xor 0FFh
+        ld (tx_buf + OFS_JOINT_STATE_CRC), a
+        pop hl
         ld b, DLC_JOINT_STATE
         call can_send
         ; adopt a freshly committed parameter set (interrupts off: two pointer swaps), once the
@@ -502,9 +513,11 @@ sf_latch:
 
 ; ---------------------------------------------------------------------------------------------
 ; part_check -- the E2E check of the PARTIAL frames that arrived and are not checked yet: CRC-8
-; over (id, data 0..6) and TICK equal to the TICK of the sender's latest JOINT_STATE. A good
+; over (id, data 0..6) and TICK equal to the TICK of the sender's latest JOINT_STATE taken, or
+; to that TICK plus the state's age (the axes tick together: a state of this tick that was
+; refused or lost leaves the sender's tick known). A good
 ; one sets its part_mask bit; a bad one clears its raw_mask bit (a later frame may replace it).
-;   in: raw_mask, part_mask, rx_part, js_tick;  out: part_mask, raw_mask
+;   in: raw_mask, part_mask, rx_part, js_tick, rx_age;  out: part_mask, raw_mask
 ;   clobbers: AF, BC, DE, HL;  T-states: about 60 with nothing new, 330 per frame checked
 ; ---------------------------------------------------------------------------------------------
 part_check:
@@ -543,13 +556,20 @@ pc_axis:
         pop de
         pop bc
         jr nz, pc_bad
-        dec hl                          ; TICK
-        push bc
-        ld b, 0
-        ld a, (hl)
+        dec hl                          ; TICK: of the sender's latest state taken, or
+        push bc                         ; that TICK + the state's age (the axes tick
+        ld b, 0                         ; together: this tick's state was refused or lost)
+        ld e, (hl)
         ld hl, js_tick
         add hl, bc
-        cp (hl)
+        ld a, (hl)
+        cp e
+        jr z, pc_tick
+        ld hl, rx_age
+        add hl, bc
+        add a, (hl)
+        cp e
+pc_tick:
         pop bc
         jr nz, pc_bad
         ld a, (part_mask)
@@ -854,14 +874,45 @@ rx_not_hb:
         ld a, l
         cp 3
         jr nc, rx_not_state
-        ld a, c
-        cp 2
-        jp c, rx_pop
-        ld e, l
+        ld a, c                         ; a joint state: DLC, CRC and a new TICK, or the
+        cp DLC_JOINT_STATE              ; last good state stays, and ages
+        jp nz, rx_js_bad
+        ld e, l                         ; E = n - 1
+        ld hl, js_raw
+        ld c, PORT_CAN_RX_DATA
+        ini                             ; the eight data bytes into js_raw
+        inc c
+        ini
+        inc c
+        ini
+        inc c
+        ini
+        inc c
+        ini
+        inc c
+        ini
+        inc c
+        ini
+        inc c
+        ini
+        push de
+        ld a, e
+        add a, ID_JOINT_STATE_BASE + 1
+        ld l, a
+        ld h, 0
+        ld bc, js_raw
+        call crc8_frame
+        xor 0FFh
+        ld hl, js_raw + OFS_JOINT_STATE_CRC
+        cp (hl)
+        pop de
+        jp nz, rx_js_bad
         ld d, 0
         ld hl, js_tick
         add hl, de
-        in a, (PORT_CAN_RX_DATA + OFS_JOINT_STATE_TICK)
+        ld a, (js_raw + OFS_JOINT_STATE_TICK)
+        cp (hl)
+        jp z, rx_js_bad                 ; the TICK it took last: not a new state
         ld (hl), a
         ld hl, rx_age
         add hl, de
@@ -869,11 +920,17 @@ rx_not_hb:
         ld hl, rx_pos
         add hl, de
         add hl, de
-        in a, (PORT_CAN_RX_DATA + OFS_JOINT_STATE_POSITION)
+        ld a, (js_raw + OFS_JOINT_STATE_POSITION)
         ld (hl), a
         inc hl
-        in a, (PORT_CAN_RX_DATA + OFS_JOINT_STATE_POSITION + 1)
+        ld a, (js_raw + OFS_JOINT_STATE_POSITION + 1)
         ld (hl), a
+        jp rx_pop
+rx_js_bad:
+        ld hl, js_bad
+        inc (hl)
+        jp nz, rx_pop
+        dec (hl)                        ; saturates at 255
         jp rx_pop
 rx_not_state:
         ld a, h                         ; PARTIAL_1..3: id - (ID_JOINT_STATE_BASE + 1) in 4..6
@@ -909,10 +966,10 @@ rx_q_room:
         ld l, a
         add a, a
         add a, a
-        add a, l
-        add a, a
+        add a, l                        ; 5 i (at most 155)
         ld l, a
         ld h, 0
+        add hl, hl                      ; 10 i
         push de
         ld de, cq_buf
         add hl, de
@@ -1034,10 +1091,10 @@ cmd_step:
         ld l, a
         add a, a
         add a, a
-        add a, l
-        add a, a
+        add a, l                        ; 5 i (at most 155)
         ld l, a
         ld h, 0
+        add hl, hl                      ; 10 i
         ld de, cq_buf
         add hl, de
         ld a, (hl)                      ; k
@@ -1137,8 +1194,7 @@ cs_stage2:
         call set_crc                    ; the whole written set is the one the COMMIT means?
         ld hl, rx_frame + OFS_COMMIT_SET_CRC
         cp (hl)
-        ld a, REJ_INCOMPLETE
-        jr nz, rx_commit_reject
+        jr nz, cs_incomplete
         ld (r_crc), a                   ; the committed set's identity (its SET_CRC)
         ld hl, (p_w)                    ; ---- accepted: written <-> committed
         ld de, (p_r)
@@ -1160,6 +1216,8 @@ cs_mod15:
         add a, ALIVE_MOD
         ld (exp_alive), a
         jr cs_to3
+cs_incomplete:                          ; not the set the COMMIT names
+        ld a, REJ_INCOMPLETE
 rx_commit_reject:
         call rej_count
 cs_to3:

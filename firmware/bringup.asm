@@ -21,7 +21,8 @@ overruns        EQU RAM_START + 6       ; byte: timer ticks that found the previ
 tx_dropped      EQU RAM_START + 7       ; byte: frames dropped because TX stayed busy
 tx_buf          EQU RAM_START + 8       ; 8 bytes: payload of the next frame
 in_tick         EQU RAM_START + 16      ; byte: a tick is running (never set here)
-RAM_USED        EQU 17
+r_crc           EQU RAM_START + 17      ; byte: SET_CRC of the last committed set (none: 0)
+RAM_USED        EQU 18
 
         ORG ROM_START
 reset:

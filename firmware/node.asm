@@ -1,7 +1,7 @@
 ; node.asm -- routines every impctl node firmware shares (bring-up and axis).
 ;
 ; They use the RAM names both firmwares define: node_id, tick_flag, in_tick, tick_count,
-; overruns, ping_pending, tx_buf; and FW_VERSION.
+; overruns, ping_pending, tx_buf, r_crc (the last committed set's SET_CRC); and FW_VERSION.
 
 ; ---------------------------------------------------------------------------------------------
 ; isr_timer -- control-rate timer interrupt: ask the main loop for a tick, counting an overrun
@@ -44,6 +44,8 @@ answer_ping:
         ld (tx_buf + OFS_PONG_FW_VERSION), a
         ld a, (tick_count)
         ld (tx_buf + OFS_PONG_TICK), a
+        ld a, (r_crc)                   ; the last committed set's SET_CRC
+        ld (tx_buf + OFS_PONG_SET_CRC), a
         ld hl, ID_PONG_BASE
         call node_id_plus
         ld b, DLC_PONG

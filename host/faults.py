@@ -165,11 +165,15 @@ def run_fault(kind: str, rate_hz: int = DEFAULT_RATE_HZ, seed: int = 0) -> dict:
     sym = rig.fw.image.symbols
     rejected = {reason: sum(b.read_ram(sym["rej_counts"] + i, 1)[0] for b in rig.boards.values())
                 for i, reason in enumerate(REASONS)}
+    # joint states refused (DLC, CRC, TICK): the last good state stays, with its age
+    rejected["state"] = sum(b.read_ram(sym["js_bad"], 1)[0] for b in rig.boards.values())
     sets_sent = sup.enc.seq
     commits = {n: b.read_ram(sym["commits"], 1)[0] for n, b in rig.boards.items()}
     accepted_invalid = max(0, max(commits.values()) - sets_sent)
-    if want is None:  # corrupt, replay: the axes answer by rejecting frames
-        detected = sum(rejected.values()) > 0
+    if want is None:  # corrupt, replay: the axes answer by rejecting frames (commands, joint
+        # states) or, for a corrupted partial force, with the safe set for the rest of the tick
+        detected = sum(rejected.values()) > 0 or any(
+            a["safe_at_end"] and "partial" in a["safe_at_end"] for a in per_axis.values())
         latency = 0 if detected else None
         safe_ticks = None
     else:

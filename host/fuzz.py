@@ -20,12 +20,19 @@ from impctl.firmware.acceptance import LIMITS, REASONS, Acceptor
 from impctl.firmware.build import DEFAULT_RATE_HZ, cached
 from impctl.firmware.golden import ParamSet
 from impctl.protocol import dbc
-from impctl.protocol.codec import ALIVE_MOD, Encoder, crc8, params_from_command
+from impctl.protocol.codec import (
+    ALIVE_MOD,
+    Encoder,
+    crc8,
+    joint_state,
+    joint_state_taken,
+    params_from_command,
+)
 from impctl.reference.scenarios import contact, figure3
 
 KINDS = ("random", "command_random", "bit_flip", "out_of_range", "replay", "wrong_dlc",
-         "remote", "bad_seq", "partial_set", "valid_set")
-WEIGHTS = (0.25, 0.15, 0.18, 0.13, 0.1, 0.05, 0.03, 0.03, 0.02, 0.06)
+         "remote", "bad_seq", "partial_set", "valid_set", "joint_state")
+WEIGHTS = (0.23, 0.14, 0.16, 0.12, 0.1, 0.05, 0.03, 0.03, 0.02, 0.06, 0.06)
 
 
 def _valid_sets() -> list[ParamSet]:
@@ -69,6 +76,13 @@ class Fuzzer:
         self.expected = bytes(60)  # the committed set: zeros until a valid set is committed
         self.stats = Counter()
         self.rejected = Counter({r: 0 for r in REASONS})
+        # the golden model of the joint states the axis takes: per axis the TICK and count it
+        # took last (RAM starts zeroed), and the frames it refused since the last check
+        self.js_ids = {m.frame_id: n for n, m in dbc.families()["JOINT_STATE"].items()}
+        self.js_tick = dict.fromkeys(self.js_ids.values(), 0)
+        self.js_pos: dict[int, int] = {}
+        self.js_refused = 0
+        self.node = node
         self.by_kind = Counter()
 
     # -- frames ------------------------------------------------------------------------------
@@ -109,6 +123,8 @@ class Fuzzer:
             return [msg]
         if kind == "out_of_range":
             return [self._out_of_range(base)]
+        if kind == "joint_state":
+            return [self._joint_state()]
         if kind == "bad_seq":  # a COMMIT sealed for the pending set, with a wrong SEQ
             last = self.golden.last_seq or 0
             seq = (last + int(rng.choice([0, 2, 3, 0x8000]))) & 0xFFFF
@@ -126,6 +142,35 @@ class Fuzzer:
         frames = self.enc.frames(p, full=True)
         self._pending_valid = p.to_bytes()
         return frames
+
+    def _joint_state(self) -> can.Message:
+        """Another axis's JOINT_STATE: sealed with a new TICK, its last TICK again, with bits
+        flipped, or of a wrong length."""
+        rng = self.rng
+        n = int(rng.choice([k for k in self.js_tick if k != self.node]))
+        last = self.js_tick[n]
+        tick = last if rng.random() < 0.2 else int(rng.integers(0, 256))
+        msg = joint_state(n, int(rng.integers(0, 65536)), int(rng.integers(-300, 301)), tick)
+        how = rng.random()
+        if how < 0.25:
+            data = bytearray(msg.data)
+            data[int(rng.integers(0, 8))] ^= 1 << int(rng.integers(0, 8))
+            msg.data = data
+        elif how < 0.35:
+            dlc = int(rng.integers(0, 8))
+            msg = can.Message(arbitration_id=msg.arbitration_id, data=bytes(msg.data)[:dlc],
+                              is_extended_id=False)
+        return msg
+
+    def _joint_state_golden(self, msg: can.Message) -> None:
+        n = self.js_ids.get(msg.arbitration_id)
+        if n is None or msg.is_remote_frame:
+            return
+        if joint_state_taken(msg, self.js_tick[n]):
+            self.js_tick[n] = msg.data[4]
+            self.js_pos[n] = int.from_bytes(bytes(msg.data[:2]), "little")
+        else:
+            self.js_refused += 1
 
     def _out_of_range(self, base: int) -> can.Message:
         """A record with one value beyond its limit, correctly sealed for the pending set."""
@@ -195,6 +240,17 @@ class Fuzzer:
             if n != self.golden.rejected[r]:
                 self.stats["mismatches_vs_golden"] += 1
         self.golden.rejected = dict.fromkeys(REASONS, 0)
+        # joint states: the TICK and count taken per axis, the refusals (read and cleared)
+        refused = rd(sym["js_bad"], 1)[0]
+        b.core.write_block(sym["js_bad"], b"\0")
+        self.rejected["state"] += refused
+        ticks = rd(sym["js_tick"], 3)
+        pos = {n: int.from_bytes(rd(sym["rx_pos"] + 2 * (n - 1), 2), "little")
+               for n in self.js_pos if n != self.node}
+        if refused != self.js_refused or list(ticks) != [self.js_tick[n] for n in (1, 2, 3)] \
+                or any(pos[n] != self.js_pos[n] for n in pos):
+            self.stats["mismatches_vs_golden"] += 1
+        self.js_refused = 0
         seq = int.from_bytes(rd(sym["last_seq"], 2), "little")
         if committed != bytes(self.golden.committed) or \
                 (self.golden.last_seq is not None and seq != self.golden.last_seq):
@@ -211,6 +267,7 @@ class Fuzzer:
                 self._deliver(msg)
                 outcome = self.golden.frame(msg.arbitration_id, bytes(msg.data), dlc=msg.dlc,
                                             remote=msg.is_remote_frame)
+                self._joint_state_golden(msg)
                 if kind == "valid_set" and msg.arbitration_id == commit_id:
                     # accepted unless a record out of limits (sealed for this very set by an
                     # earlier out_of_range frame) poisoned it: then the set stays as it was

@@ -72,6 +72,17 @@ class ServeReport:
 LIVE_HISTORY = 1000
 """Entries of each history the live rig keeps in memory (its bus log streams to the file)."""
 
+RIG_STATUS_EVERY_S = 1.0
+"""Wall-clock interval of the live rig's RIG_STATUS frames (periods run, late periods)."""
+
+
+def rig_status(periods: int, late: int) -> can.Message:
+    """RIG_STATUS: the periods a live rig ran and those that missed their deadline."""
+    m = dbc.message("RIG_STATUS")
+    cap = (1 << 32) - 1
+    return can.Message(arbitration_id=m.frame_id, is_extended_id=False,
+                       data=m.encode({"PERIODS": min(periods, cap), "LATE": min(late, cap)}))
+
 
 def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | None = None,
           start: np.ndarray = HOLD_START, hold: bool = True, realtime: bool = True,
@@ -84,7 +95,8 @@ def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | N
     every frame as it ends on the wire (candump format, flushed every period, so it survives
     the process). Paced in real time, it writes a line to ``report_to`` (default stderr) every
     ``report_every_s`` of wall time: the periods that missed their real-time deadline in that
-    interval and in all."""
+    interval and in all; and it sends RIG_STATUS (periods run, late periods) on ``bus`` every
+    ``RIG_STATUS_EVERY_S``, which ``impctl monitor`` shows."""
     report_to = sys.stderr if report_to is None else report_to
     rig = Rig(Plant(q=joints_for(start)), rate_hz=rate_hz)
     writer = None
@@ -124,6 +136,7 @@ def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | N
         rig.boot(midway=lambda: sup.period(hold_cmd))
         t0 = time.monotonic()
         next_report, late_then = t0 + report_every_s, 0
+        next_status = t0
         ticks = None if duration_s is None else round(duration_s * rate_hz)
         k = 0
         while (ticks is None or k < ticks) and stop["why"] is None:
@@ -150,6 +163,9 @@ def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | N
                 elif ahead < -1.0 / rate_hz:
                     report.late_ticks += 1
                 now = time.monotonic()
+                if now >= next_status:  # the rig's own status, for impctl monitor
+                    bus.send(rig_status(k, report.late_ticks))
+                    next_status = now + RIG_STATUS_EVERY_S
                 if now >= next_report:
                     print(f"impctl rig: {now - t0:.0f} s, {k} periods; late (deadline missed) "
                           f"{report.late_ticks - late_then} in the last "
@@ -194,18 +210,27 @@ def last_sequence(bus: can.BusABC, timeout_s: float = 3.0) -> int:
     return max(r["last_seq"] for r in reports.values())
 
 
+FRAMES_PER_PERIOD = 3
+"""Command frames :func:`send` puts on the bus per control period at most: a frame costs an
+axis about 450 T of receive interrupt in whatever tick it arrives, and a whole set (11
+frames, ~5 000 T) in the worst tick would overrun it at 50 Hz (`impctl cycles`, worst+set)."""
+
+
 def send(bus: can.BusABC, cmd: ImpedanceCommand, seq: int | None = None,
          arm: bool = False, rate_hz: int = DEFAULT_RATE_HZ) -> list[can.Message]:
     """Put one impedance command (all ten records and a COMMIT) on the bus, as the set after
-    ``seq`` (default: after the one the axes report); ``arm``: a re-arm, which takes axes out
-    of their safe state if nothing is wrong any more. Fire and forget: :func:`send_confirmed`
+    ``seq`` (default: after the one the axes report), :data:`FRAMES_PER_PERIOD` frames per
+    control period (a set takes four periods); ``arm``: a re-arm, which takes axes out of
+    their safe state if nothing is wrong any more. Fire and forget: :func:`send_confirmed`
     waits for the axes' answers."""
     last = last_sequence(bus) if seq is None else seq
     params = params_from_command(cmd, rate_hz=rate_hz)
     if arm:
         params = replace(params, flags=params.flags | safety.FLAG_ARM)
     frames = Encoder(seq=last).frames(params, full=True)
-    for m in frames:
+    for i, m in enumerate(frames):
+        if i and i % FRAMES_PER_PERIOD == 0:
+            time.sleep(1.0 / rate_hz)
         bus.send(m)
     return frames
 
@@ -218,26 +243,36 @@ E2E_SIGNALS = {"dlc": "REJ_DLC", "crc": "REJ_CRC", "alive": "REJ_ALIVE", "seq": 
 def e2e_reports(bus: can.BusABC, timeout_s: float = 1.0, want: int = 3,
                 ping_every_s: float = 0.3) -> dict[int, dict[str, int]]:
     """PING every axis (again every ``ping_every_s``) and collect, per axis that answers
-    within ``timeout_s``, its AXIS_E2E: SEQ of the last accepted COMMIT and the rejection
-    counters by reason (saturating at 255): ``{"last_seq": …, "dlc": …, …, "limit": …}``."""
+    within ``timeout_s``, its AXIS_E2E and PONG: SEQ of the last accepted COMMIT, the
+    rejection counters by reason (saturating at 255) and the SET_CRC of the last set it
+    committed: ``{"last_seq": …, "dlc": …, …, "limit": …, "set_crc": …}``."""
     db = dbc.database()
-    e2e = {m.frame_id: n for n, m in dbc.families()["AXIS_E2E"].items()}
+    fam = dbc.families()
+    e2e = {m.frame_id: n for n, m in fam["AXIS_E2E"].items()}
+    pong = {m.frame_id: n for n, m in fam["PONG"].items()}
     ping = dbc.message("PING")
-    out: dict[int, dict[str, int]] = {}
+    got: dict[int, dict[str, int]] = {}
+    crcs: dict[int, int] = {}
     drain(bus)
     t_end = time.monotonic() + timeout_s
     next_ping = 0.0
-    while len(out) < want and time.monotonic() < t_end:
+    done = lambda: sum(1 for n in got if n in crcs) >= want  # noqa: E731
+    while not done() and time.monotonic() < t_end:
         if time.monotonic() >= next_ping:
             bus.send(can.Message(arbitration_id=ping.frame_id, data=ping.encode({"TARGET": 0}),
                                  is_extended_id=False))
             next_ping = time.monotonic() + ping_every_s
         msg = receive(bus, 0.02)
-        if msg is not None and msg.arbitration_id in e2e:
+        if msg is None:
+            continue
+        if msg.arbitration_id in e2e:
             d = db.decode_message(msg.arbitration_id, bytes(msg.data))
-            out[e2e[msg.arbitration_id]] = {"last_seq": int(d["SEQ"]),
+            got[e2e[msg.arbitration_id]] = {"last_seq": int(d["SEQ"]),
                                             **{r: int(d[s]) for r, s in E2E_SIGNALS.items()}}
-    return out
+        elif msg.arbitration_id in pong:
+            d = db.decode_message(msg.arbitration_id, bytes(msg.data))
+            crcs[pong[msg.arbitration_id]] = int(d["SET_CRC"])
+    return {n: {**r, "set_crc": crcs[n]} for n, r in got.items() if n in crcs}
 
 
 @dataclass
@@ -293,14 +328,17 @@ def send_confirmed(bus: can.BusABC, cmd: ImpedanceCommand, seq: int | None = Non
                    arm: bool = False, timeout_s: float = 2.0,
                    rate_hz: int = DEFAULT_RATE_HZ) -> SendResult:
     """Send ``cmd`` (:func:`send`) and wait, at most ``timeout_s``, until every axis reports it
-    committed (AXIS_E2E SEQ = the set's) or refused it (one of its rejection counters moved);
-    NoAnswer if no axis answers PING before the send."""
+    committed (AXIS_E2E SEQ = the set's, and PONG SET_CRC = the set's: another sender's set
+    at the same sequence is "seq", taken by another sender) or refused it (one of its
+    rejection counters moved); NoAnswer if no axis answers PING before the send."""
     before = e2e_reports(bus)
     if not before:
         raise NoAnswer("no axis answered PING within 1 s")
     last = max(r["last_seq"] for r in before.values()) if seq is None else seq
     frames = send(bus, cmd, seq=last, arm=arm, rate_hz=rate_hz)
     mine = (last + 1) & 0xFFFF
+    commit = dbc.message("COMMIT")
+    my_crc = int(commit.decode(bytes(frames[-1].data))["SET_CRC"])
     replies: dict[int, AxisReply] = {}
     t_end = time.monotonic() + timeout_s
     now: dict[int, dict[str, int]] = {}
@@ -310,10 +348,11 @@ def send_confirmed(bus: can.BusABC, cmd: ImpedanceCommand, seq: int | None = Non
             if n in replies or n not in before:
                 continue
             moved = [why for why in E2E_SIGNALS if r[why] != before[n][why]]
-            if moved:
+            if r["last_seq"] == mine:  # committed at our sequence: our set, or another's
+                ours = r["set_crc"] == my_crc
+                replies[n] = AxisReply(n, ours, mine, None if ours else "seq")
+            elif moved:
                 replies[n] = AxisReply(n, False, r["last_seq"], moved[-1])
-            elif r["last_seq"] == mine:
-                replies[n] = AxisReply(n, True, mine)
     for n in (1, 2, 3):
         if n not in replies:
             seen = now.get(n) or before.get(n)
@@ -345,6 +384,9 @@ class Monitor:
     axes: dict[int, AxisView] = field(default_factory=lambda: {n: AxisView() for n in (1, 2, 3)})
     commits_seen: int = 0
     frames: int = 0
+    rig_periods: int | None = None
+    rig_late: int | None = None
+    """From the live rig's RIG_STATUS: periods run, and those that missed their deadline."""
     dropped: Counter = field(default_factory=Counter)
     """What arrived that no CAN 2.0 node sends, by kind (``buses.receive``)."""
 
@@ -354,6 +396,7 @@ class Monitor:
         self._state = {m.frame_id: n for n, m in fam["JOINT_STATE"].items()}
         self._status = {m.frame_id: n for n, m in fam["AXIS_STATUS"].items()}
         self._commit = db.get_message_by_name("COMMIT").frame_id
+        self._rig = db.get_message_by_name("RIG_STATUS").frame_id
         self._db = db
 
     def feed(self, msg: can.Message) -> None:
@@ -385,6 +428,9 @@ class Monitor:
             view.safe = safety.reasons(int(st["SAFE"]))
         elif fid == self._commit:
             self.commits_seen += 1
+        elif fid == self._rig:
+            st = self._db.decode_message(fid, bytes(msg.data))
+            self.rig_periods, self.rig_late = int(st["PERIODS"]), int(st["LATE"])
 
     def end_point(self) -> list[float] | None:
         q = [self.axes[n].position for n in (1, 2, 3)]
@@ -395,6 +441,7 @@ class Monitor:
     def as_dict(self) -> dict:
         return {"frames": self.frames, "commits_seen": self.commits_seen,
                 "dropped": dict(self.dropped), "end_point_m": self.end_point(),
+                "rig": {"periods": self.rig_periods, "late": self.rig_late},
                 "axes": {n: vars(v) for n, v in self.axes.items()}}
 
     def line(self) -> str:
@@ -406,4 +453,6 @@ class Monitor:
                 unit = "N" if n == 3 else "N·m"
                 state = f" SAFE({','.join(v.safe)})" if v.safe else ""
                 parts.append(f"ax{n} {v.torque:+7.2f} {unit} {v.busy_t:6d} T{state}")
+        if self.rig_periods is not None:
+            parts.append(f"rig late {self.rig_late}/{self.rig_periods}")
         return "  ".join(parts)

@@ -187,3 +187,25 @@ def check(msg: can.Message) -> dict[str, float]:
     if data[6] >= ALIVE_MOD:
         raise FrameError(f"{m.name}: alive counter {data[6]} out of range")
     return m.decode(data)
+
+
+def joint_state(node: int, position: int, velocity: int, tick: int,
+                flags: int = 0) -> can.Message:
+    """JOINT_STATE_<node> as an axis sends it: the counts, TICK (its alive counter), FLAGS,
+    a zero byte and the CRC-8 over the identifier and bytes 0..6."""
+    fid = dbc.families()["JOINT_STATE"][node].frame_id
+    body = ((position & 0xFFFF).to_bytes(2, "little") + (velocity & 0xFFFF).to_bytes(2, "little")
+            + bytes([tick & 0xFF, flags & 0xFF, 0]))
+    return can.Message(arbitration_id=fid, is_extended_id=False,
+                       data=body + bytes([crc8(fid, body)]))
+
+
+def joint_state_taken(msg: can.Message, last_tick: int | None) -> bool:
+    """Does an axis take this JOINT_STATE (the golden model of the firmware's check): DLC 8,
+    its CRC-8, and a TICK other than the one it took last from that axis."""
+    data = bytes(msg.data)
+    if msg.is_remote_frame or msg.dlc != 8 or len(data) != 8:
+        return False
+    if crc8(msg.arbitration_id, data[:7]) != data[7]:
+        return False
+    return data[4] != last_tick

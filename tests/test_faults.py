@@ -38,13 +38,14 @@ def test_fault_run_from_the_cli(capsys):
     for key in ("detected", "detection_latency_ticks", "safe_state_ticks", "peak_speed_mps",
                 "peak_force_n", "accepted_invalid"):
         assert key in r
-    # Axis 3's partial forces no longer match a state of the same tick, so axes 1 and 2 finish
-    # the very first faulty tick on the safe set (partial), and note the stale state 3 ticks
-    # later; axis 3 still hears their states, but once they hold their safe impedance they send
-    # no partial force: it follows them (the force is shared)
+    # Axis 3's joint states no longer arrive: axes 1 and 2 run on its last good state, with its
+    # age, and take its partial forces (their TICK is the last state's plus that age) until the
+    # state is STALE_TICKS old, then hold their safe impedance (stale_state); axis 3 still hears
+    # their states, but once they are safe they send no partial force: it follows them (the
+    # force is shared)
     assert r["axes"]["3"]["safe_at_end"] == ["partial"]
     for axis in ("1", "2"):
-        assert r["axes"][axis]["safe_at_end"] == ["stale_state", "partial"]
+        assert r["axes"][axis]["safe_at_end"] == ["stale_state"]
     assert safety.reasons(safety.SAFE_STALE) == ["stale_state"]
 
 

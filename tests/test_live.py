@@ -23,6 +23,21 @@ TARGET = np.array([0.55, 0.10, 0.95])
 IMPCTL = [sys.executable, "-m", "impctl.host.cli"]
 
 
+def _wait_for_rig(bus: can.BusABC, commits: int = 1, timeout_s: float = 20.0) -> None:
+    """Until every axis's AXIS_STATUS shows ``commits`` commits (the rig's own hold set; 0:
+    any status), however long the rig process takes to build its firmware and boot."""
+    mon = live.Monitor()
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        msg = bus.recv(timeout=0.05)
+        if msg is not None:
+            mon.feed(msg)
+        if all(mon.axes[n].commits is not None and mon.axes[n].commits >= commits
+               for n in (1, 2, 3)):
+            return
+    raise AssertionError(f"the rig did not report {commits} commit(s) within {timeout_s} s")
+
+
 def test_rig_follows_a_command_sent_on_the_virtual_bus():
     channel = f"impctl-{uuid.uuid4().hex[:8]}"
     rig_bus = can.Bus(interface="virtual", channel=channel)
@@ -31,7 +46,7 @@ def test_rig_follows_a_command_sent_on_the_virtual_bus():
     t = threading.Thread(target=lambda: out.setdefault(
         "r", live.serve(rig_bus, duration_s=2.5, start=np.array([0.70, 0.0, 0.80]))))
     t.start()
-    time.sleep(0.4)
+    _wait_for_rig(tool_bus)
     live.send(tool_bus, ImpedanceCommand(x0=TARGET, k=isotropic(150.0), b=isotropic(40.0),
                                          error_limit=0.08))
     mon = live.Monitor()
@@ -48,6 +63,9 @@ def test_rig_follows_a_command_sent_on_the_virtual_bus():
     assert mon.axes[2].torque is not None and mon.axes[1].busy_t > 0
     assert all(mon.axes[n].safe == [] for n in (1, 2, 3))  # armed all along
     assert "SAFE" not in mon.line() and "ax3" in mon.line()
+    # the rig's own status once a second: the periods it ran, those that missed the deadline
+    assert 0 < mon.rig_periods <= r.ticks and 0 <= mon.rig_late <= r.late_ticks
+    assert f"rig late {mon.rig_late}/{mon.rig_periods}" in mon.line()
     assert np.linalg.norm(np.array(mon.end_point()) - np.array(r.x_final)) < 0.002
 
 
@@ -78,12 +96,26 @@ def _netns_or_skip() -> str:
     return name
 
 
+def _wait_for_rig_process(prefix: list[str], bus: list[str], env: dict,
+                          timeout_s: float = 30.0) -> None:
+    """Until a rig process on ``bus`` is up and its own hold set committed (as
+    ``impctl monitor`` sees the axes' status)."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        seen = subprocess.run([*prefix, *IMPCTL, "monitor", *bus, "--duration", "0.3",
+                               "--json"], capture_output=True, text=True, env=env)
+        axes = json.loads(seen.stdout)["axes"] if seen.returncode == 0 else {}
+        if len(axes) == 3 and all((a["commits"] or 0) >= 1 for a in axes.values()):
+            return
+    raise AssertionError(f"the rig process did not come up within {timeout_s} s")
+
+
 def _across_processes(prefix: list[str], bus: list[str], tmp_path: Path) -> None:
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    rig = subprocess.Popen([*prefix, *IMPCTL, "rig", *bus, "--duration", "7", "--json",
+    rig = subprocess.Popen([*prefix, *IMPCTL, "rig", *bus, "--duration", "10", "--json",
                             "--log", str(tmp_path / "bus.log")],
                            stdout=subprocess.PIPE, text=True, env=env)
-    time.sleep(3.0)  # the rig process is up and its own hold command committed
+    _wait_for_rig_process(prefix, bus, env)
     sent = subprocess.run([*prefix, *IMPCTL, "send", *bus, "--target",
                            ",".join(map(str, TARGET))], capture_output=True, text=True, env=env)
     assert sent.returncode == 0, sent.stdout + sent.stderr  # every axis confirmed it
@@ -94,7 +126,7 @@ def _across_processes(prefix: list[str], bus: list[str], tmp_path: Path) -> None
     r = json.loads(out)
     m = json.loads(mon.stdout)
     assert r["external_frames"] >= 12 and set(r["commits"].values()) == {2}  # PING(s), a set
-    assert np.linalg.norm(np.array(r["x_final"]) - TARGET) < 0.005
+    assert np.linalg.norm(np.array(r["x_final"]) - TARGET) < 0.005, json.dumps([r, m])
     start = np.array([0.70, 0.0, 0.80])  # the rig's default start: the monitor saw the move
     assert m["frames"] > 50
     assert np.linalg.norm(np.array(m["end_point_m"]) - TARGET) < np.linalg.norm(start - TARGET)
@@ -109,6 +141,48 @@ def test_rig_and_send_across_processes_over_udp_multicast(tmp_path):
     finally:
         subprocess.run(["ip", "netns", "del", ns], check=False)
 
+
+def test_two_senders_race_across_processes_over_udp_multicast(tmp_path):
+    """Two `impctl send` processes at once against a rig process: every axis answers each
+    sender (exit 0, or 1 with the reason: the sequence the other took, the alive counter of a
+    set that came second, or "incomplete" when the two sets' records mixed), never both
+    accepted at one sequence number; the three axes hold the same set, and the arm goes to
+    a winner's target or, with no winner, stays where it was — never between."""
+    ns = _netns_or_skip()
+    other = np.array([0.60, -0.10, 0.85])
+    pre, bus = ["ip", "netns", "exec", ns], ["--interface", "udp_multicast"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    try:
+        rig = subprocess.Popen([*pre, *IMPCTL, "rig", *bus, "--duration", "10", "--json"],
+                               stdout=subprocess.PIPE, text=True, env=env)
+        _wait_for_rig_process(pre, bus, env)
+        senders = [subprocess.Popen([*pre, *IMPCTL, "send", *bus, "--target",
+                                     ",".join(map(str, x)), *extra],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                    env=env)
+                   for x, extra in ((TARGET, []), (other, ["--stiffness", "300"]))]
+        outs = [s.communicate(timeout=60) for s in senders]
+        r = json.loads(rig.communicate(timeout=60)[0])
+    finally:
+        subprocess.run(["ip", "netns", "del", ns], check=False)
+    codes = [s.returncode for s in senders]
+    assert set(codes) <= {0, 1}, outs
+    for (out, _err), code in zip(outs, codes, strict=True):
+        answers = [line.strip() for line in out.splitlines() if line.strip().startswith("axis ")]
+        assert len(answers) == 3, outs  # an answer per axis
+        if code == 1:  # lost: the sequence the other took, its alive counter, or a mixture
+            assert all("rejected — " in a for a in answers if "accepted" not in a), outs
+    seqs = [{a.split("seq ")[-1] for a in out.splitlines() if "accepted at seq" in a}
+            for out, _ in outs]
+    assert not (seqs[0] & seqs[1]), outs  # never both told they won one sequence number
+    assert len(set(r["commits"].values())) == 1  # every axis holds the same set
+    x = np.array(r["x_final"])
+    won = [t for t, c in zip((TARGET, other), codes, strict=True) if c == 0]
+    if won:  # the arm goes to the winner's target (the later one, if both won in turn)
+        assert min(np.linalg.norm(x - t) for t in won) < 0.005, (x, outs)
+    else:  # frames of both in one set: neither is committed, the arm holds where it was
+        assert set(r["commits"].values()) == {1}
+        assert np.linalg.norm(x - np.array([0.70, 0.0, 0.80])) < 0.005, (x, outs)
 
 def test_rig_and_send_across_processes_over_socketcan(tmp_path):
     if not Path("/sys/class/net/vcan0").exists():
@@ -132,7 +206,7 @@ def test_a_limp_rig_obeys_only_after_an_explicit_re_arm():
             if msg is not None:
                 mon.feed(msg)
 
-    time.sleep(0.3)
+    _wait_for_rig(tool_bus, commits=0)
     live.send(tool_bus, cmd)  # accepted, but the axes stay in their safe state
     watch(0.4)
     assert all(mon.axes[n].safe == ["boot"] for n in (1, 2, 3)), \
@@ -155,7 +229,7 @@ def _live_rig(seconds: float):
     t = threading.Thread(target=lambda: live.serve(rig_bus, duration_s=seconds,
                                                    start=np.array([0.70, 0.0, 0.80])))
     t.start()
-    time.sleep(0.7)  # the rig's own hold command committed (the axes report its SEQ)
+    _wait_for_rig(tool_bus)  # the rig's own hold command committed (the axes report its SEQ)
     return t, rig_bus, tool_bus, channel
 
 

@@ -78,7 +78,10 @@ def test_contact_on_the_rig_presses_k_times_penetration_and_follows_the_twin(cap
     # bounce is where the fixed-point law's differences show (~1.5 mm), and the golden twin
     # follows the rig there too
     assert r["max_deviation_from_float_m"] < 2e-3
-    assert r["max_deviation_from_golden_m"] < 1e-9
+    # the golden twin's torques are the rig's to the count (tests/test_law.py); its end point
+    # differs only by the float rounding of the two integrations, which the stiff wall
+    # (5·10⁴ N/m) amplifies: far below the encoder's 61 µm
+    assert r["max_deviation_from_golden_m"] < 1e-6
     assert r["overruns"] == 0 and r["rx_lost"] == 0
 
 

@@ -812,7 +812,6 @@ isr_can_rx:
         push bc
         push de
         push hl
-        push ix
         ld b, RX_PER_ISR
 rx_next:
         push bc
@@ -1060,7 +1059,6 @@ rx_pop:
         push bc
 rx_done:
         pop bc
-        pop ix
         pop hl
         pop de
         pop bc

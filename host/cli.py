@@ -178,7 +178,8 @@ def cmd_accuracy(args: argparse.Namespace) -> int:
     from impctl.host import fixedpoint
 
     r = fixedpoint.accuracy(args.samples, args.seed, rate_hz=args.rate, core=args.core,
-                            progress=_progress("accuracy"))
+                            progress=_progress("accuracy"), workers=args.workers,
+                            scheduler=args.scheduler)
     print(json.dumps(r, indent=2) if args.json else fixedpoint.format_accuracy(r))
     return 0 if r["mismatches_vs_golden"] == 0 else 1
 
@@ -210,7 +211,7 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
                          "use --engine rig")
     old = zwidth.load_grid(Path(args.grid)) if args.grid else None
     r = zwidth.measure(args.rate, args.engine, ks, bs, core=args.core, workers=args.workers,
-                       progress=_progress("zwidth"), trials=old)
+                       scheduler=args.scheduler, progress=_progress("zwidth"), trials=old)
     trials = r.pop("trials")
     r["files"] = [str(p) for p in zwidth.write(trials, Path(args.out))] if args.out else []
     if args.write_limits:
@@ -375,18 +376,75 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
     from .experiments import progress_bar
 
     r = fuzz.fuzz(args.frames, seed=args.seed, core=args.core,
-                  progress=progress_bar("impctl fuzz"))
+                  progress=progress_bar("impctl fuzz"), workers=args.workers,
+                  scheduler=args.scheduler)
     if args.json:
         print(json.dumps(r))
         return 0
-    print(f"impctl fuzz: {r['frames']} frames to one axis board (seed {args.seed}, "
-          f"{r['simulated_s']:.1f} s simulated)")
+    print(f"impctl fuzz: {r['frames']} frames to {r['boards']} axis board(s) (seed "
+          f"{args.seed}, {r['simulated_s']:.1f} s simulated)")
     for key in ("crashes", "accepted_invalid", "pc_outside_rom", "stack_overflow",
                 "mismatches_vs_golden"):
         print(f"  {key:24s}{r[key]:10d}")
     print(f"  valid sets committed    {r['valid_sets_committed']:10d} of {r['valid_sets_sent']}")
     print("  rejected: " + ", ".join(f"{k} {v}" for k, v in r["rejected"].items()))
     return 0
+
+
+def _out_dir(text: str) -> Path:
+    """An --out folder made now, or a one-line UsageError naming why it cannot be."""
+    path = Path(text)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".impctl-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise UsageError(f"--out: cannot write into {path}: {e.strerror or e}") from None
+    return path
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``0-4`` or ``0,3,7`` (or both: ``0-2,9``) as a list of seeds."""
+    out: list[int] = []
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            a, b = int(lo), int(hi) if sep else int(lo)
+        except ValueError:
+            raise UsageError(f"--seeds: {part.strip()!r} is not a seed or a range a-b") from None
+        if b < a:
+            raise UsageError(f"--seeds: the range {part.strip()} runs backwards")
+        out.extend(range(a, b + 1))
+    return out
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from . import sweep
+
+    ks = parse_floats(args.stiffness, "--stiffness") if args.stiffness else [None]
+    bs = parse_floats(args.damping, "--damping") if args.damping else [None]
+    if any(v is not None and v < 0 for v in ks + bs):
+        raise UsageError("--stiffness and --damping: stiffness and damping are ≥ 0")
+    out = _out_dir(args.out) if args.out else None
+    r = sweep.sweep(args.scenario, parse_seeds(args.seeds), ks, bs, rate_hz=args.rate,
+                    engine=args.engine, duration_s=args.duration, workers=args.workers,
+                    scheduler=args.scheduler, progress=_progress("sweep"))
+    if out is not None:
+        r["files"] = [str(p) for p in sweep.write(r, out)]
+    print(json.dumps(r) if args.json else sweep.format_summary(r))
+    return 0
+
+
+def add_campaign_args(sp: argparse.ArgumentParser) -> None:
+    """--workers and --scheduler of a campaign (host/campaign.py): the result is the same
+    for any number of workers and on any scheduler."""
+    sp.add_argument("--workers", type=positive(int, "--workers", 0, 256), default=None,
+                    help="local processes (default: one per core); the result is the same "
+                         "for any number")
+    sp.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                    help="run the work items on a Dask distributed cluster instead "
+                         "(pip install 'impctl[cluster]')")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -434,6 +492,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="control rate the ROM is built for, Hz")
     a.add_argument("--core", choices=CORES, default="z80")
     a.add_argument("--json", action="store_true")
+    add_campaign_args(a)
     a.set_defaults(func=cmd_accuracy)
 
     cy = sub.add_parser("cycles", help="busy T-states per tick of the three axis boards")
@@ -459,8 +518,7 @@ def build_parser() -> argparse.ArgumentParser:
     zw.add_argument("--k", default=None, help="stiffness grid, N/m (comma-separated)")
     zw.add_argument("--b", default=None, help="damping grid, N·s/m (comma-separated)")
     zw.add_argument("--core", choices=CORES, default="z80")
-    zw.add_argument("--workers", type=positive(int, "--workers", 0, 256), default=None,
-                    help="processes (default: one per core)")
+    add_campaign_args(zw)
     zw.add_argument("--out", default=None, help="folder for zwidth.png, grid.json, grid.csv")
     zw.add_argument("--grid", default=None, metavar="grid.json",
                     help="report (and derive limits from) the trials of an earlier run "
@@ -538,7 +596,27 @@ def build_parser() -> argparse.ArgumentParser:
     fz.add_argument("--seed", type=int, default=0)
     fz.add_argument("--core", choices=CORES, default="z80")
     fz.add_argument("--json", action="store_true")
+    add_campaign_args(fz)
     fz.set_defaults(func=cmd_fuzz)
+
+    sw = sub.add_parser("sweep", help="a scenario over seeds and a stiffness/damping grid, "
+                                      "one row per run, on every core")
+    sw.add_argument("scenario", choices=["figure3", "contact", "free"])
+    sw.add_argument("--seeds", default="0-4", help="seeds: 0-4, 0,3,7 or 0-2,9 (default 0-4)")
+    sw.add_argument("--stiffness", default=None,
+                    help="isotropic stiffness grid, N/m (comma-separated; default the "
+                         "scenario's own)")
+    sw.add_argument("--damping", default=None,
+                    help="damping grid, N·s/m (comma-separated; default the scenario's own)")
+    sw.add_argument("--rate", type=positive(int, "--rate", 0, 300), default=DEFAULT_RATE_HZ)
+    sw.add_argument("--engine", choices=["rig", "float"], default="rig")
+    sw.add_argument("--duration", type=positive(float, "--duration", 0, 600), default=None,
+                    help="seconds per run (default: the scenario's)")
+    sw.add_argument("--out", default=None,
+                    help="folder for rows.jsonl, rows.csv, summary.json and sweep.png")
+    sw.add_argument("--json", action="store_true")
+    add_campaign_args(sw)
+    sw.set_defaults(func=cmd_sweep)
 
     r = sub.add_parser("run", help="run one of the paper's experiments closed-loop")
     from impctl.reference.scenarios import SCENARIOS
@@ -601,9 +679,11 @@ def negative_values_joined(argv: Sequence[str]) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(negative_values_joined(sys.argv[1:] if argv is None else argv))
+    from .campaign import SchedulerError
+
     try:
         return args.func(args)
-    except UsageError as e:
+    except (UsageError, SchedulerError) as e:
         print(f"impctl {args.command}: error: {e}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into e.g. `head`: stop quietly

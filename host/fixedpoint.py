@@ -18,6 +18,7 @@ from impctl.protocol.codec import Encoder
 from impctl.reference.axis_law import HillSpec, axis_torque
 from impctl.reference.params import DEFAULT_ARM
 
+from . import campaign
 from .bringup import busy_summary
 
 
@@ -39,26 +40,55 @@ def float_counts(axis: int, s: domain.Sample, c: golden.AxisConstants) -> float:
     return max(s.inp.prev - rl, min(s.inp.prev + rl, counts))
 
 
-def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str = "z80",
-             progress=None) -> dict:
-    """Firmware vs golden (mismatches) and vs float (error in DAC LSB and N·m / N)."""
-    fw = cached("axis", rate_hz)
+ACCURACY_CHUNK = 500
+"""Samples per work item of the accuracy campaign; item j draws from its own generator
+(seed, j), so the result is the same for any number of workers."""
+
+_harnesses: dict[tuple[int, str], dict[int, AxisHarness]] = {}
+
+
+def _accuracy_chunk(item: tuple[int, int, int, int, str, int]) -> tuple[int, list[list[float]]]:
+    """One work item: (seed, j, samples, rate, core, chunk) -> mismatches, |golden − float|
+    per axis. The three boards are booted once per process and reused: a tick's result
+    depends on its inputs only (every mismatch would show it)."""
+    seed, j, n, rate_hz, core, chunk = item
+    harness = _harnesses.get((rate_hz, core))
+    if harness is None:
+        fw = cached("axis", rate_hz)
+        harness = _harnesses[(rate_hz, core)] = {a: AxisHarness(fw, a, core) for a in (1, 2, 3)}
     c = golden.AxisConstants(rate_hz=rate_hz)
-    harness = {n: AxisHarness(fw, n, core) for n in (1, 2, 3)}
-    rng = np.random.default_rng(seed)
-    errs: dict[int, list[float]] = {1: [], 2: [], 3: []}
+    rng = np.random.default_rng([seed, j])
+    errs: list[list[float]] = [[], [], []]
     mismatches = 0
-    for i in range(samples):
-        s = domain.draw(rng, edge=(i % 10 == 0))
+    for k in range(n):
+        s = domain.draw(rng, edge=((j * chunk + k) % 10 == 0))
         counts = (s.inp.th, s.inp.ph, s.inp.rho)
-        for n, h in harness.items():
-            dac = h.tick(s.inp, s.params, {k: counts[k - 1] for k in (1, 2, 3) if k != n})
-            g = golden.tick(n, s.inp, s.params, c)
+        for a, h in harness.items():
+            dac = h.tick(s.inp, s.params, {m: counts[m - 1] for m in (1, 2, 3) if m != a})
+            g = golden.tick(a, s.inp, s.params, c)
             if dac != g.dac:
                 mismatches += 1
-            errs[n].append(abs(g.counts - float_counts(n, s, c)))
-        if progress is not None:
-            progress(i + 1, samples)
+            errs[a - 1].append(abs(g.counts - float_counts(a, s, c)))
+    return mismatches, errs
+
+
+def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str = "z80",
+             progress=None, workers: int | None = None, scheduler: str | None = None,
+             chunk: int = ACCURACY_CHUNK) -> dict:
+    """Firmware vs golden (mismatches) and vs float (error in DAC LSB and N·m / N), over
+    ``samples`` whole-tick inputs in chunks of ``chunk`` on ``workers`` processes (default
+    every core) or a Dask ``scheduler``: the same figures for any of them."""
+    items = [(seed, j, min(chunk, samples - j * chunk), rate_hz, core, chunk)
+             for j in range(-(-samples // chunk))]
+    done = None if progress is None else \
+        (lambda k, _n: progress(min(k * chunk, samples), samples))
+    results = campaign.run(_accuracy_chunk, items, workers, scheduler, done)
+    errs: dict[int, list[float]] = {1: [], 2: [], 3: []}
+    mismatches = 0
+    for m, e in results:
+        mismatches += m
+        for a in (1, 2, 3):
+            errs[a].extend(e[a - 1])
     axes = []
     for n in (1, 2, 3):
         e = np.array(errs[n])

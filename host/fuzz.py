@@ -30,6 +30,8 @@ from impctl.protocol.codec import (
 )
 from impctl.reference.scenarios import contact, figure3
 
+from . import campaign
+
 KINDS = ("random", "command_random", "bit_flip", "out_of_range", "replay", "wrong_dlc",
          "remote", "bad_seq", "partial_set", "valid_set", "joint_state")
 WEIGHTS = (0.23, 0.14, 0.16, 0.12, 0.1, 0.05, 0.03, 0.03, 0.02, 0.06, 0.06)
@@ -57,7 +59,7 @@ def commands_done(board: Board, sym: dict[str, int], limit_t: int = 2_000_000) -
 
 
 class Fuzzer:
-    def __init__(self, seed: int = 0, core: str = "z80", node: int = 1,
+    def __init__(self, seed: int | list[int] = 0, core: str = "z80", node: int = 1,
                  gap_t: int = 6000) -> None:
         self.gap_t = gap_t
         self._last_t = 0
@@ -301,5 +303,43 @@ class Fuzzer:
         }
 
 
-def fuzz(frames: int, seed: int = 0, core: str = "z80", progress=None) -> dict:
-    return Fuzzer(seed, core).run(frames, progress)
+FUZZ_CHUNK = 10_000
+"""Frames per work item of a fuzz campaign: item j is a fresh board fuzzed from its own
+generator (seed, j), so the merged counts are the same for any number of workers (and each
+board commits fewer than 256 sets, so its commit counter reads exactly)."""
+
+
+def _fuzz_chunk(item: tuple[int, int, int, str]) -> dict:
+    seed, j, frames, core = item
+    return Fuzzer([seed, j], core).run(frames)
+
+
+def merge(results: list[dict]) -> dict:
+    """The counts of several fuzz runs added up (``firmware_commits``: sets the boards
+    committed, as their counters read them)."""
+    out: dict = {"frames": 0, "crashes": 0, "accepted_invalid": 0, "pc_outside_rom": 0,
+                 "stack_overflow": 0, "mismatches_vs_golden": 0, "valid_sets_sent": 0,
+                 "valid_sets_committed": 0, "firmware_commits": 0, "rejected": Counter(),
+                 "by_kind": Counter(), "simulated_s": 0.0, "boards": len(results)}
+    for r in results:
+        for key in ("frames", "crashes", "accepted_invalid", "pc_outside_rom", "stack_overflow",
+                    "mismatches_vs_golden", "valid_sets_sent", "valid_sets_committed",
+                    "simulated_s"):
+            out[key] += r[key]
+        out["firmware_commits"] += r["firmware_commits_mod_256"]
+        out["rejected"].update(r["rejected"])
+        out["by_kind"].update(r["by_kind"])
+    out["rejected"], out["by_kind"] = dict(out["rejected"]), dict(out["by_kind"])
+    return out
+
+
+def fuzz(frames: int, seed: int = 0, core: str = "z80", progress=None,
+         workers: int | None = None, scheduler: str | None = None,
+         chunk: int = FUZZ_CHUNK) -> dict:
+    """``frames`` fuzz frames to axis boards in chunks of ``chunk`` (a fresh board each), on
+    ``workers`` processes (default every core) or a Dask ``scheduler``."""
+    items = [(seed, j, min(chunk, frames - j * chunk), core)
+             for j in range(-(-frames // chunk))]
+    done = None if progress is None else \
+        (lambda k, _n: progress(min(k * chunk, frames), frames))
+    return merge(campaign.run(_fuzz_chunk, items, workers, scheduler, done))

@@ -22,8 +22,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -33,6 +31,8 @@ from impctl.reference import closedloop
 from impctl.reference.command import ImpedanceCommand, isotropic
 from impctl.reference.plant import Wall
 from impctl.reference.scenarios import Scenario
+
+from . import campaign
 
 CASES = ("free", "wall")
 DURATION_S = 2.0
@@ -174,25 +174,13 @@ def _run(args: tuple) -> Trial:
 
 
 def grid(engines: tuple[str, ...], rates: tuple[float, ...], ks=K_GRID, bs=B_GRID,
-         cases=CASES, core: str = "z80", workers: int | None = None, progress=None) -> list[Trial]:
-    """Every trial of the grid, on every core (a process per worker)."""
+         cases=CASES, core: str = "z80", workers: int | None = None,
+         scheduler: str | None = None, progress=None) -> list[Trial]:
+    """Every trial of the grid, on every core (a process per worker) or a Dask cluster."""
     jobs = [(e, float(r), c, k, b, core) for e in engines
             for r in (rates if e != "continuous" else (CONTINUOUS_HZ,))
             for c in cases for k in ks for b in bs]
-    workers = workers or os.cpu_count() or 1
-    out: list[Trial] = []
-    if workers == 1:
-        for i, j in enumerate(jobs):
-            out.append(_run(j))
-            if progress:
-                progress(i + 1, len(jobs))
-        return out
-    with ProcessPoolExecutor(workers) as pool:
-        for i, tr in enumerate(pool.map(_run, jobs, chunksize=4)):
-            out.append(tr)
-            if progress:
-                progress(i + 1, len(jobs))
-    return out
+    return campaign.run(_run, jobs, workers, scheduler, progress)
 
 
 @dataclass(frozen=True)
@@ -328,14 +316,15 @@ def rates_up_to(rate_hz: int) -> tuple[int, ...]:
 
 def measure(rate_hz: int, engine: str = "rig", ks=K_GRID, bs=B_GRID, core: str = "z80",
             workers: int | None = None, progress=None,
-            trials: list[Trial] | None = None) -> dict:
+            trials: list[Trial] | None = None, scheduler: str | None = None) -> dict:
     """The Z-width at every rate up to ``rate_hz``: the float law at each rate and in
     continuous time, and with ``engine="rig"`` the rig too (or the report of ``trials``
     measured before). Returns the report (its ``trials`` are :class:`Trial` objects)."""
     engines = ("float", "continuous") + (("rig",) if engine == "rig" else ())
     rates = rates_up_to(rate_hz)
     if trials is None:
-        trials = grid(engines, rates, ks, bs, core=core, workers=workers, progress=progress)
+        trials = grid(engines, rates, ks, bs, core=core, workers=workers, scheduler=scheduler,
+                      progress=progress)
     else:
         ks, bs = sorted({t.k for t in trials}), sorted({t.b for t in trials})
     return {"rates_hz": list(rates), "engines": list(engines), "k_grid": list(ks),

@@ -305,8 +305,7 @@ class Fuzzer:
 
 FUZZ_CHUNK = 10_000
 """Frames per work item of a fuzz campaign: item j is a fresh board fuzzed from its own
-generator (seed, j), so the merged counts are the same for any number of workers (and each
-board commits fewer than 256 sets, so its commit counter reads exactly)."""
+generator (seed, j), so the merged counts are the same for any number of workers."""
 
 
 def _fuzz_chunk(item: tuple[int, int, int, str]) -> dict:
@@ -315,18 +314,19 @@ def _fuzz_chunk(item: tuple[int, int, int, str]) -> dict:
 
 
 def merge(results: list[dict]) -> dict:
-    """The counts of several fuzz runs added up (``firmware_commits``: sets the boards
-    committed, as their counters read them)."""
+    """The counts of several fuzz runs added up (``firmware_commits_mod_256``: each board's
+    commit counter, in item order)."""
     out: dict = {"frames": 0, "crashes": 0, "accepted_invalid": 0, "pc_outside_rom": 0,
                  "stack_overflow": 0, "mismatches_vs_golden": 0, "valid_sets_sent": 0,
-                 "valid_sets_committed": 0, "firmware_commits": 0, "rejected": Counter(),
+                 "valid_sets_committed": 0, "firmware_commits_mod_256": [],
+                 "rejected": Counter(),
                  "by_kind": Counter(), "simulated_s": 0.0, "boards": len(results)}
     for r in results:
         for key in ("frames", "crashes", "accepted_invalid", "pc_outside_rom", "stack_overflow",
                     "mismatches_vs_golden", "valid_sets_sent", "valid_sets_committed",
                     "simulated_s"):
             out[key] += r[key]
-        out["firmware_commits"] += r["firmware_commits_mod_256"]
+        out["firmware_commits_mod_256"].append(r["firmware_commits_mod_256"])
         out["rejected"].update(r["rejected"])
         out["by_kind"].update(r["by_kind"])
     out["rejected"], out["by_kind"] = dict(out["rejected"]), dict(out["by_kind"])

@@ -9,7 +9,9 @@ T-states are counted exactly; time spent executing HALT is counted separately.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable
+from functools import cache
 
 import z80
 from z80_python import Z80CPU
@@ -20,10 +22,12 @@ IoRead = Callable[[int], int]
 IoWrite = Callable[[int, int], None]
 
 
-def _calibrate_io_offsets() -> dict[tuple[int, int], int]:
+@cache
+def io_offsets() -> dict[tuple[int, int], int]:
     """T-states from the start of each I/O instruction to its I/O access on the C++ core,
-    measured once in a scratch machine: the C++ core reports time per machine cycle, and the
-    board dates every I/O access at the start of its instruction (as z80-python does)."""
+    measured once (on first use) in a scratch machine: the C++ core reports time per machine
+    cycle, and the board dates every I/O access at the start of its instruction (as
+    z80-python does)."""
     forms = [(0xDB, 0x10), (0xD3, 0x10)]
     forms += [(0xED, 0x40 | r << 3 | k) for r in range(8) for k in (0, 1)]
     forms += [(0xED, b) for b in (0xA2, 0xA3, 0xAA, 0xAB, 0xB2, 0xB3, 0xBA, 0xBB)]
@@ -43,11 +47,9 @@ def _calibrate_io_offsets() -> dict[tuple[int, int], int]:
     return out
 
 
-_IO_OFFSETS = _calibrate_io_offsets()
-
-
-class Core:
-    """Interface both cores implement. ``t`` is elapsed T-states since construction."""
+class Core(ABC):
+    """Everything a board uses of a core; both cores implement it. ``t`` is elapsed T-states
+    since construction."""
 
     name = ""
     t: int
@@ -70,21 +72,46 @@ class Core:
         """From an I/O callback: the T-state at which the current instruction started."""
         return self.t
 
+    @abstractmethod
     def run_until(self, deadline: int) -> None:
-        raise NotImplementedError
+        """Run to the first instruction boundary at or after T-state ``deadline`` (or earlier,
+        after an instruction that requested a stop)."""
 
+    @abstractmethod
     def accepts(self) -> bool:
         """Would a maskable interrupt be accepted at this boundary?"""
-        raise NotImplementedError
 
+    @abstractmethod
     def accept_interrupt(self, vector: int) -> bool:
-        raise NotImplementedError
+        """Take a maskable interrupt (IM 2) with this vector byte, if it is accepted now."""
 
+    @abstractmethod
     def reset(self) -> None:
-        raise NotImplementedError
+        """The /RESET line: PC 0, interrupts off."""
 
+    @abstractmethod
     def jump(self, pc: int, sp: int) -> None:
-        raise NotImplementedError
+        """Continue at ``pc`` with stack ``sp``, interrupts disabled, not halted."""
+
+    @property
+    @abstractmethod
+    def pc(self) -> int: ...
+
+    @property
+    @abstractmethod
+    def sp(self) -> int: ...
+
+    @abstractmethod
+    def read(self, addr: int) -> int:
+        """The byte at ``addr``."""
+
+    @abstractmethod
+    def write_ram(self, addr: int, value: int) -> None:
+        """Store a byte without the board's write checks (tests and harnesses)."""
+
+    @abstractmethod
+    def write_block(self, addr: int, data: bytes) -> None:
+        """Store bytes without the board's write checks (tests and harnesses)."""
 
     def _halt_end(self) -> None:
         if self._halt_since is not None:
@@ -130,7 +157,9 @@ class CppCore(Core):
         m.set_output_callback(lambda port, v: io_write(port & 0xFF, v))
         self._vector = 0xFF
         m.set_get_int_vector_callback(lambda: self._vector)
-        self._frame_view = m._StateBase__frame_tick  # the state image's frame_tick field
+        # the state image's frame_tick field: the package gives frame_tick no setter, and the
+        # board must zero it before every run (see _zero_frame)
+        self._frame_view = m._StateBase__frame_tick
         self._frame = m.frame_tick
         self._halts = [a for a in range(len(rom)) if rom[a] == HALT_OPCODE]
         self._extra_breaks: set[int] = set()
@@ -147,7 +176,7 @@ class CppCore(Core):
         pc = m.pc
         b0, b1 = m.memory[(pc - 2) & 0xFFFF], m.memory[(pc - 1) & 0xFFFF]
         key = (b0, b1) if b0 == 0xED else (b0, -1)
-        return live - _IO_OFFSETS.get(key, 0)
+        return live - io_offsets().get(key, 0)
 
     def set_breakpoints(self, addrs: set[int]) -> None:
         """Additional stop points (used by the routine profiler)."""
@@ -291,7 +320,7 @@ class PyCore(Core):
                 return
 
     def accepts(self) -> bool:
-        return bool(self.cpu.iff1) and not self.cpu._ei_delay
+        return bool(self.cpu.iff1) and not self.cpu.capture_state().ei_delay
 
     def accept_interrupt(self, vector: int) -> bool:
         cpu = self.cpu

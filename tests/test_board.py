@@ -202,3 +202,24 @@ def test_acceptance_ranges_apply_together_and_filter_at_no_cpu_cost():
         [False, True, False, True, True, False]
     assert not c.accept(frame(0x000, b"")) and c.filtered == 1 and not c.fifo
     assert c.accept(frame(0x205, bytes(8)))
+
+
+def test_both_cores_implement_the_whole_core_interface_and_calibrate_lazily():
+    import inspect
+    import subprocess
+    import sys
+
+    from impctl.emulator import cores
+
+    with pytest.raises(TypeError):
+        cores.Core()  # abstract: the interface a board uses, nothing more
+    abstract = cores.Core.__abstractmethods__
+    assert {"run_until", "accepts", "accept_interrupt", "reset", "jump", "pc", "sp", "read",
+            "write_ram", "write_block"} <= abstract
+    for cls in cores.CORES.values():
+        assert not inspect.isabstract(cls) and not cls.__abstractmethods__
+    fresh = subprocess.run([sys.executable, "-c", "import impctl.emulator.cores as c; "
+                            "print(c.io_offsets.cache_info().currsize)"],
+                           capture_output=True, text=True, check=True)
+    assert fresh.stdout.strip() == "0"  # importing the module measures nothing
+    assert cores.io_offsets()[(0xDB, -1)] > 0  # IN A,(n): its read comes after the fetch

@@ -66,7 +66,7 @@ def cmd_mobility(args: argparse.Namespace) -> int:
 def cmd_figure(args: argparse.Namespace) -> int:
     from impctl.host import figures
 
-    out = Path(args.out)
+    out = _out_dir(args.out)
     paths = {1: figures.figure1, 2: figures.figure2}[args.number](out)
     for p in paths:
         print(p)
@@ -102,6 +102,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--stiffness/--damping apply to figure3, contact and free")
     if args.stiffness is not None:
         args.stiffness = stiffness_matrix(parse_floats(args.stiffness, "--stiffness"))
+    if args.out:
+        _out_dir(args.out)
+    if getattr(args, "vcd", None):
+        _out_dir(str(Path(args.vcd).parent))
     if args.scenario == "compare":
         report = experiments.compare(args)
         text = experiments.format_compare
@@ -129,9 +133,9 @@ def cmd_build(args: argparse.Namespace) -> int:
 
     try:
         if args.source:
-            r = bringup.assemble_source(Path(args.source), Path(args.out))
+            r = bringup.assemble_source(Path(args.source), _out_dir(args.out))
         else:
-            r = bringup.build_outputs(Path(args.out), args.firmware)
+            r = bringup.build_outputs(_out_dir(args.out), args.firmware)
     except AsmError as e:
         print(str(e), file=sys.stderr)
         return 1
@@ -187,6 +191,9 @@ def cmd_accuracy(args: argparse.Namespace) -> int:
 def cmd_cycles(args: argparse.Namespace) -> int:
     from impctl.host import fixedpoint
 
+    for f in (args.timeline, args.vcd):
+        if f:
+            _out_dir(str(Path(f).parent))
     recorded: dict | None = {} if (args.timeline or args.vcd) else None
     r = fixedpoint.cycles(args.rate, args.ticks, core=args.core, recorded=recorded)
     if recorded:
@@ -213,7 +220,7 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
     r = zwidth.measure(args.rate, args.engine, ks, bs, core=args.core, workers=args.workers,
                        scheduler=args.scheduler, progress=_progress("zwidth"), trials=old)
     trials = r.pop("trials")
-    r["files"] = [str(p) for p in zwidth.write(trials, Path(args.out))] if args.out else []
+    r["files"] = [str(p) for p in zwidth.write(trials, _out_dir(args.out))] if args.out else []
     if args.write_limits:
         cmd = f"impctl zwidth --rate {args.rate} --engine rig --write-limits"
         table = zwidth.limits_table(r, domain.RENDER_MARGIN, cmd)
@@ -312,7 +319,8 @@ def cmd_send(args: argparse.Namespace) -> int:
         obstacles.append(Obstacle(np.array([x, y, z]), radius, strength))
     cmd = ImpedanceCommand(
         x0=np.array(parse_floats(args.target, "--target", 3)),
-        k=isotropic(args.stiffness), b=isotropic(args.damping),
+        k=stiffness_matrix(parse_floats(args.stiffness, "--stiffness")),
+        b=isotropic(args.damping),
         error_limit=args.error_limit, obstacles=tuple(obstacles),
         force=np.array(parse_floats(args.force, "--force", 3)),
         gravity_compensation=not args.no_gravity)
@@ -349,6 +357,7 @@ def cmd_monitor(args: argparse.Namespace) -> int:
 
     bus = _bus(args)
     mon = live.Monitor()
+    tty = sys.stdout.isatty()
     t_end = None if args.duration is None else time.monotonic() + args.duration
     last_print = 0.0
     try:
@@ -357,8 +366,12 @@ def cmd_monitor(args: argparse.Namespace) -> int:
             if msg is not None:
                 mon.feed(msg)
             now = time.monotonic()
-            if not args.json and now - last_print >= 0.2 and mon.frames:
-                print("\r" + mon.line(), end="", flush=True)
+            if now - last_print >= 0.2 and mon.frames:
+                if args.jsonl:  # one JSON object per update, for other tools
+                    print(json.dumps(mon.as_dict()), flush=True)
+                elif not args.json:  # one line, redrawn on a terminal, appended elsewhere
+                    print("\r" + mon.line() if tty else mon.line(), end="" if tty else "\n",
+                          flush=True)
                 last_print = now
     except KeyboardInterrupt:
         pass
@@ -366,7 +379,7 @@ def cmd_monitor(args: argparse.Namespace) -> int:
         bus.shutdown()
     if args.json:
         print(json.dumps(mon.as_dict()))
-    else:
+    elif tty and not args.jsonl:
         print()
     return 0
 
@@ -453,7 +466,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
 
-    m = sub.add_parser("mobility", help="end-point mobility W = J M⁻¹ Jᵀ of a planar arm of rods")
+    m = sub.add_parser("mobility", help="end-point mobility W = J M⁻¹ Jᵀ of a planar arm of rods",
+                       description="End-point mobility W = J M⁻¹ Jᵀ of a planar arm of rods, "
+                                   "its eigenvalues (ascending) and eigenvectors. In --json the "
+                                   "eigenvectors are rows: row i is the unit eigenvector of "
+                                   "eigenvalue i (reference.mobility.gyration holds them as "
+                                   "columns).")
     m.add_argument("--lengths", default="1,2,3", help="link lengths, m")
     m.add_argument("--density", type=float, default=1.0, help="linear density, kg/m")
     m.add_argument("--q", required=True, help="relative joint angles, rad")
@@ -525,7 +543,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "instead of measuring")
     zw.add_argument("--write-limits", action="store_true",
                     help="derive the acceptance limits of every measured rate from the rig's "
-                         "largest held box (firmware/render_limits.json)")
+                         "largest held box (protocol/render_limits.json)")
     zw.add_argument("--json", action="store_true")
     zw.set_defaults(func=cmd_zwidth)
 
@@ -566,10 +584,13 @@ def build_parser() -> argparse.ArgumentParser:
                                      "rig answered; 2: bad input)")
     bus_flags(se)
     se.add_argument("--target", required=True, help="equilibrium X0 x,y,z (m)")
-    se.add_argument("--stiffness", type=within(float, "--stiffness", 0, 1000),
-                    default=150.0, help="isotropic K, N/m")
+    se.add_argument("--stiffness", default="150",
+                    help="K, N/m: one value (isotropic), three (the diagonal) or six (k11, k22, "
+                         "k33, k12, k13, k23 of a symmetric K); default 150")
     se.add_argument("--damping", type=within(float, "--damping", 0, 100), default=40.0,
-                    help="isotropic b, N·s/m")
+                    help="b, N·s/m, isotropic by design: the spherical arm's Jacobian columns "
+                         "are orthogonal, so each axis damps its own end-point speed with no "
+                         "other axis's rate, and one b serves every direction")
     se.add_argument("--error-limit", type=positive(float, "--error-limit", 0, 0.12),
                     default=0.08, help="clamp of each component of X0 − X, m")
     se.add_argument("--obstacle", action="append",
@@ -589,6 +610,8 @@ def build_parser() -> argparse.ArgumentParser:
     bus_flags(mo)
     mo.add_argument("--duration", type=positive(float, "--duration", 0, 86400), default=None)
     mo.add_argument("--json", action="store_true", help="print a summary at the end")
+    mo.add_argument("--jsonl", action="store_true",
+                    help="one JSON object per update (5 a second) instead of the status line")
     mo.set_defaults(func=cmd_monitor)
 
     fz = sub.add_parser("fuzz", help="random and mutated frames to an axis board, checked")

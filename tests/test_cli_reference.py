@@ -18,6 +18,20 @@ def test_mobility_json(capsys):
         np.testing.assert_allclose(w @ vec, val * np.array(vec), atol=1e-12)
 
 
+def test_mobility_json_lists_each_eigenvector_as_a_row(capsys):
+    """The JSON's eigenvectors are rows (row i belongs to eigenvalue i), the Python object's
+    columns; at this configuration the eigenvector matrix is not symmetric, so a swap shows."""
+    q = [0.1, 0.2, 0.3]
+    assert main(["mobility", "--q", ",".join(map(str, q)), "--density", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    g = mobility.gyration(mobility.planar_mobility(np.array([1, 2, 3.0]), 2.0, np.array(q)))
+    assert not np.allclose(g.eigenvectors, g.eigenvectors.T)
+    np.testing.assert_allclose(out["eigenvectors"], g.eigenvectors.T)
+    w = np.array(out["W"])
+    for val, row in zip(out["eigenvalues"], out["eigenvectors"], strict=True):
+        np.testing.assert_allclose(w @ row, val * np.array(row), atol=1e-12)
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
@@ -60,3 +74,13 @@ def test_lists_that_start_negative_are_taken_as_typed(capsys):
     typed = json.loads(capsys.readouterr().out)
     assert main(["mobility", "--lengths", "1,2,3", "--q=-0.7,2.1,0.2", "--json"]) == 0
     assert typed == json.loads(capsys.readouterr().out)  # the same as the = form
+
+
+def test_an_unwritable_out_folder_is_a_one_line_error(capsys):
+    from impctl.host.cli import main
+
+    assert main(["run", "figure3", "--out", "/proc/impctl-out"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("impctl run: error: --out: cannot write into ")
+    assert main(["figure", "1", "--out", "/proc/impctl-out"]) == 2
+    assert "--out: cannot write into /proc/impctl-out" in capsys.readouterr().err

@@ -72,9 +72,8 @@ def test_rig_follows_a_command_sent_on_the_virtual_bus():
 def test_send_refuses_bad_input_naming_the_flag(capsys):
     assert main(["send", "--target", "0.5,0.1", "--interface", "virtual"]) == 2
     assert "--target: expected 3 values" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["send", "--target", "0.5,0.1,0.9", "--stiffness", "5000"])
-    assert "--stiffness: 5000.0 out of range [0, 1000]" in capsys.readouterr().err
+    assert main(["send", "--target", "0.5,0.1,0.9", "--stiffness", "5000"]) == 2
+    assert "must sum to ≤ 500 N/m" in capsys.readouterr().err  # names the limit
     assert main(["send", "--target", "0.5,0.1,0.9", "--obstacle", "0.6,0,0.8,0.01,10"]) == 2
     assert "radius" in capsys.readouterr().err
 
@@ -439,3 +438,35 @@ def test_live_rig_reports_late_periods_as_it_goes():
     assert totals == sorted(totals) and totals[-1] <= r.late_ticks  # a running count
     periods = [int(line.split()[4]) for line in lines]
     assert periods == sorted(periods) and 0 < periods[-1] <= r.ticks
+
+
+def test_monitor_writes_lines_or_json_lines_when_not_on_a_terminal(capsys):
+    """Into a pipe or a file the monitor writes one whole line per update (no carriage
+    returns), or with --jsonl one JSON object per update."""
+    t, rig_bus, tool_bus, channel = _live_rig(3.0)
+    try:
+        assert main(["monitor", "--interface", "virtual", "--channel", channel,
+                     "--duration", "0.7"]) == 0
+        lines = capsys.readouterr().out.splitlines()
+        assert len(lines) >= 2 and all("\r" not in line for line in lines)
+        assert lines[-1].startswith("X = (") and "ax3" in lines[-1]
+        assert main(["monitor", "--interface", "virtual", "--channel", channel,
+                     "--duration", "0.7", "--jsonl"]) == 0
+        updates = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+        assert len(updates) >= 2 and updates[-1]["frames"] > updates[0]["frames"]
+        assert updates[-1]["axes"]["3"]["commits"] == 1
+    finally:
+        t.join()
+        rig_bus.shutdown()
+        tool_bus.shutdown()
+
+
+def test_send_takes_k_as_one_three_or_six_values(capsys):
+    channel = f"impctl-{uuid.uuid4().hex[:8]}"
+    base = ["send", "--target", "0.5,0.1,0.9", "--interface", "virtual", "--channel", channel]
+    assert main([*base, "--stiffness", "100,200"]) == 2
+    assert "--stiffness: one, three or six values, got 2" in capsys.readouterr().err
+    assert main([*base, "--stiffness", "400,400,400,300,0,0"]) == 2  # row sum 700 > 500
+    assert "N/m" in capsys.readouterr().err
+    for k in ("300", "300,200,100", "300,300,300,50,-20,10"):  # accepted, then no rig: 3
+        assert main([*base, "--stiffness", k, "--timeout", "0.2"]) == 3

@@ -9,14 +9,14 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+from impctl.protocol.limits import DEFAULT_RATE_HZ
+
 from . import generate, golden, hardware
 from .assembler import Assembler, Image
 from .outputs import symbols_json, write_all
 
 FIRMWARE_DIR = Path(__file__).parent
 SOURCES = {"bringup": "bringup.asm", "axis": "axis.asm"}
-DEFAULT_RATE_HZ = 50
-"""The highest control rate at which the worst-case tick fits (see `impctl cycles`)."""
 WAIT_PHASES: dict[str, str | None] = {
     "tick_wait": "state_wait", "tick_fresh": None,
     "tick_pwait": "partial_wait", "tick_sum": None, "tick_ptimeout": None,

@@ -336,7 +336,7 @@ def measure(rate_hz: int, engine: str = "rig", ks=K_GRID, bs=B_GRID, core: str =
 
 
 def limits_table(report: dict, margin: float, command: str) -> dict:
-    """The rig's largest held boxes as the acceptance table ``firmware/render_limits.json``
+    """The rig's largest held boxes as the acceptance table ``protocol/render_limits.json``
     (:func:`impctl.firmware.domain.render_limits`): ``margin`` is the fraction of the box's
     stiffness the firmware gives up (0: the box's corners, measured held, are accepted, and
     ``k_fail`` says how far the first stiffness not held lies beyond)."""

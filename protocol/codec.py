@@ -16,11 +16,10 @@ from dataclasses import dataclass
 import can
 import numpy as np
 from crccheck.crc import Crc8SaeJ1850
-from impctl.firmware import domain, golden
-from impctl.firmware.build import DEFAULT_RATE_HZ
 from impctl.reference.command import ImpedanceCommand
 
-from . import dbc
+from . import dbc, limits, paramset
+from .limits import DEFAULT_RATE_HZ
 
 ALIVE_MOD = 15  # profile 1: the counter runs 0..14
 
@@ -57,8 +56,8 @@ def _isotropic(b: np.ndarray) -> float:
 def validate(cmd: ImpedanceCommand, rate_hz: int = DEFAULT_RATE_HZ) -> None:
     """Raise CommandError for any value the firmware built for ``rate_hz`` refuses: the
     arithmetic domain, and stiffness and damping inside the region the rig held at that rate
-    (``domain.render_limits``: ``impctl zwidth``)."""
-    lim = domain.render_limits(rate_hz)
+    (``limits.render_limits``: ``impctl zwidth``)."""
+    lim = limits.render_limits(rate_hz)
     held = f"what the rig holds at {rate_hz} Hz (impctl zwidth)"
     k = np.asarray(cmd.k, float)
     if k.shape != (3, 3) or np.any(np.abs(k - k.T) > 1e-9):
@@ -72,24 +71,24 @@ def validate(cmd: ImpedanceCommand, rate_hz: int = DEFAULT_RATE_HZ) -> None:
     if not lim.b_min <= b <= lim.b_max:
         raise CommandError(f"damping: b = {b:g} N·s/m is outside {lim.b_min:g}..{lim.b_max:g}, "
                            f"{held}")
-    elim = cmd.error_limit if cmd.error_limit is not None else domain.ELIM_MAX
-    if not 0.0 < elim <= domain.ELIM_MAX:
-        raise CommandError(f"error limit: {elim:g} m is outside (0, {domain.ELIM_MAX:g}]")
+    elim = cmd.error_limit if cmd.error_limit is not None else limits.ELIM_MAX
+    if not 0.0 < elim <= limits.ELIM_MAX:
+        raise CommandError(f"error limit: {elim:g} m is outside (0, {limits.ELIM_MAX:g}]")
     f = np.asarray(cmd.force, float) + b * np.asarray(cmd.v0, float)
-    if np.any(np.abs(f) > domain.F_MAX):
+    if np.any(np.abs(f) > limits.F_MAX):
         raise CommandError(f"force: |F + b·V0| = {np.round(f, 2).tolist()} N exceeds "
-                           f"{domain.F_MAX:g} N on a component")
+                           f"{limits.F_MAX:g} N on a component")
     if np.any(np.abs(np.asarray(cmd.x0, float)) >= 2.0):
         raise CommandError("equilibrium: X0 must lie within ±2 m")
     if len(cmd.obstacles) > 2:
         raise CommandError(f"obstacles: at most 2, got {len(cmd.obstacles)}")
     for i, ob in enumerate(cmd.obstacles):
-        if not domain.HILL_R[0] <= ob.radius <= domain.HILL_R[1]:
+        if not limits.HILL_R[0] <= ob.radius <= limits.HILL_R[1]:
             raise CommandError(f"obstacle {i}: radius {ob.radius:g} m is outside "
-                               f"{domain.HILL_R[0]:g}..{domain.HILL_R[1]:g}")
-        if not 0.0 <= ob.peak_force <= domain.HILL_PEAK_MAX:
+                               f"{limits.HILL_R[0]:g}..{limits.HILL_R[1]:g}")
+        if not 0.0 <= ob.peak_force <= limits.HILL_PEAK_MAX:
             raise CommandError(f"obstacle {i}: strength {ob.peak_force:g} N is outside "
-                               f"0..{domain.HILL_PEAK_MAX:g}")
+                               f"0..{limits.HILL_PEAK_MAX:g}")
         if np.any(np.abs(np.asarray(ob.centre, float)) >= 2.0):
             raise CommandError(f"obstacle {i}: centre must lie within ±2 m")
     if not all(math.isfinite(v) for v in np.concatenate([k.ravel(), f, cmd.x0])):
@@ -98,7 +97,7 @@ def validate(cmd: ImpedanceCommand, rate_hz: int = DEFAULT_RATE_HZ) -> None:
 
 def params_from_command(cmd: ImpedanceCommand, rate_limit: int = 4095,
                         torque_limit: int = 2047,
-                        rate_hz: int = DEFAULT_RATE_HZ) -> golden.ParamSet:
+                        rate_hz: int = DEFAULT_RATE_HZ) -> paramset.ParamSet:
     """The parameter set (counts) the axes built for ``rate_hz`` will hold for this command."""
     validate(cmd, rate_hz)
     q14 = [max(-32768, min(32767, round(v * 2**14))) for v in cmd.x0]
@@ -107,20 +106,20 @@ def params_from_command(cmd: ImpedanceCommand, rate_limit: int = 4095,
           (k[0, 0], k[1, 1], k[2, 2], k[0, 1], k[0, 2], k[1, 2])]
     b = _isotropic(cmd.b)
     f = np.asarray(cmd.force, float) + b * np.asarray(cmd.v0, float)
-    p = golden.ParamSet(
+    p = paramset.ParamSet(
         x0=tuple(q14), k_diag=tuple(kq[:3]), k_off=tuple(kq[3:]), b=round(b * 128),
-        elim=min(2047, round((cmd.error_limit or domain.ELIM_MAX) * 2**14)),
+        elim=min(2047, round((cmd.error_limit or limits.ELIM_MAX) * 2**14)),
         force=tuple(round(v * 128) for v in f), rate_limit=rate_limit,
         torque_limit=torque_limit,
     )
-    flags = golden.FLAG_GRAVITY if cmd.gravity_compensation else 0
+    flags = paramset.FLAG_GRAVITY if cmd.gravity_compensation else 0
     # an unused hill still carries in-range values (the axes check every record they get)
-    cs, iotas, gains = [(0, 0, 0), (0, 0, 0)], [domain.hill_counts(domain.HILL_R[1], 0)[0]] * 2, \
+    cs, iotas, gains = [(0, 0, 0), (0, 0, 0)], [limits.hill_counts(limits.HILL_R[1], 0)[0]] * 2, \
         [0, 0]
     for i, ob in enumerate(cmd.obstacles):
         cs[i] = tuple(max(-32768, min(32767, round(v * 2**14))) for v in ob.centre)
-        iotas[i], gains[i] = domain.hill_counts(ob.radius, ob.peak_force)
-        flags |= golden.FLAG_OBS0 << i
+        iotas[i], gains[i] = limits.hill_counts(ob.radius, ob.peak_force)
+        flags |= paramset.FLAG_OBS0 << i
     p.obs_c, p.obs_iota, p.obs_gain, p.flags = (cs[0], cs[1]), tuple(iotas), tuple(gains), flags
     return p
 
@@ -137,7 +136,7 @@ class Encoder:
     the axes report (AXIS_E2E)."""
 
     seq: int = 0
-    sent: golden.ParamSet | None = None
+    sent: paramset.ParamSet | None = None
     rate_hz: int = DEFAULT_RATE_HZ
     """The rate of the axes' firmware: the limits :meth:`command` validates against."""
 
@@ -146,13 +145,13 @@ class Encoder:
         return can.Message(arbitration_id=can_id, is_extended_id=False,
                            data=body + bytes([crc8(can_id, body)]))
 
-    def frames(self, params: golden.ParamSet, full: bool = False) -> list[can.Message]:
+    def frames(self, params: paramset.ParamSet, full: bool = False) -> list[can.Message]:
         """The changed records (or all ten) and a COMMIT carrying ``params``, sealed."""
         self.seq = (self.seq + 1) & 0xFFFF
         alive = (self.seq - 1) % ALIVE_MOD
         old = None if full or self.sent is None else self.sent.records()
         out, mask = [], 0
-        for k, (name, rec) in enumerate(zip(golden.PARAM_RECORDS, params.records(),
+        for k, (name, rec) in enumerate(zip(paramset.PARAM_RECORDS, params.records(),
                                             strict=True)):
             if old is not None and old[k] == rec:
                 continue

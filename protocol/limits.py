@@ -1,0 +1,81 @@
+"""What a command may ask for: the operating domain of the fixed-point law (the limits the
+codec and the axes hold commands to), the impedance region each build rate renders (from
+``impctl zwidth``, in ``render_limits.json``), and a hill's counts from its radius and peak.
+Part of the wire contract, so it lives with the records, below the firmware."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+from impctl.reference.impedance import OBSTACLE_PEAK_RATIO
+
+DEFAULT_RATE_HZ = 50
+"""The control rate firmware is built for unless told otherwise: the highest at which the
+worst-case tick fits (`impctl cycles`)."""
+
+K_MAX = 1000.0
+"""N/m: the stiffest K the fixed-point law represents within its error bound, as a bound on
+each row's sum of |k_ij| (the arithmetic domain; what a rate holds stably may be less:
+:func:`render_limits`)."""
+B_MAX = 100.0  # N·s/m
+F_MAX = 40.0  # N per component of the commanded force
+ELIM_MAX = 0.12  # m
+HILL_PEAK_MAX = 45.0  # N per hill
+HILL_R = (0.06, 0.5)  # m
+
+
+RENDER_LIMITS_PATH = Path(__file__).with_name("render_limits.json")
+RENDER_MARGIN = 0.0
+"""The fraction of the held box's stiffness the firmware gives up. 0: the box's corners are
+grid points measured held, and the margin is the grid's step to the first stiffness not held
+throughout the band (``k_fail`` in the table)."""
+"""The impedance region the rig held at each measured rate (``impctl zwidth --write-limits``)."""
+
+
+@dataclass(frozen=True)
+class RenderLimits:
+    """What a firmware built for ``rate_hz`` accepts: each row of |K| summing to at most
+    ``k_max`` (N/m), damping from ``b_min`` to ``b_max`` (N·s/m) — the largest box the rig held
+    at ``measured_rate_hz`` in free space and on the wall, its stiffness reduced by ``margin``,
+    and within the arithmetic domain (:data:`K_MAX`, :data:`B_MAX`)."""
+
+    rate_hz: int
+    k_max: float
+    b_min: float
+    b_max: float
+    measured_rate_hz: int
+    margin: float
+    source: str
+    k_fail: float | None = None
+    """The first stiffness of the measured grid not held throughout the damping band."""
+
+
+@cache
+def _render_table() -> dict:
+    return json.loads(RENDER_LIMITS_PATH.read_text())
+
+
+def render_limits(rate_hz: int = DEFAULT_RATE_HZ) -> RenderLimits:
+    """The acceptance region for a firmware built for ``rate_hz``: from the highest measured
+    rate at or below it (a faster rate holds at least as much), or the lowest measured one."""
+    table = _render_table()
+    rates = sorted(int(r) for r in table["rates"])
+    below = [r for r in rates if r <= rate_hz]
+    src = max(below) if below else rates[0]
+    box = table["rates"][str(src)]
+    margin = float(table["margin"])
+    return RenderLimits(int(rate_hz), min(K_MAX, box["k_max"] * (1 - margin)),
+                        max(0.0, box["b_min"]), min(B_MAX, box["b_max"]), src, margin,
+                        table["command"], box.get("k_fail"))
+
+
+def hill_counts(radius: float, peak: float) -> tuple[int, int]:
+    """(ι, gain) counts for a hill of radius R (m) and peak force (N): gain = 6A/R²."""
+    iota = int(round(64.0 / radius**2))
+    r_eff = 1.0 / math.sqrt(iota / 64.0)
+    height = peak * r_eff / OBSTACLE_PEAK_RATIO
+    return iota, int(round(6.0 * height / r_eff**2 * 4))

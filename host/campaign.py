@@ -19,6 +19,15 @@ class SchedulerError(RuntimeError):
     """The Dask scheduler cannot be used (the optional extra is missing, or no answer)."""
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during a campaign: ``done`` holds the results of the items that finished before
+    it, in item order (the leading items), the rest cancelled."""
+
+    def __init__(self, done: list[Any]) -> None:
+        super().__init__(f"interrupted after {len(done)} items")
+        self.done = done
+
+
 def default_workers() -> int:
     """All the cores this process may use."""
     try:
@@ -32,22 +41,31 @@ def run(fn: Callable[[Any], Any], items: Sequence[Any], workers: int | None = No
     """``[fn(item) for item in items]``, on ``workers`` local processes (default: every core;
     1 runs them here, in order) or, with ``scheduler`` (``tcp://host:8786``, or the address of
     any running Dask scheduler), on that cluster. ``fn`` and the items must pickle (a
-    module-level function and plain data)."""
+    module-level function and plain data). Ctrl-C raises :class:`Interrupted` with the
+    results of the leading items that finished."""
     if scheduler:
         return _on_dask(fn, items, scheduler, progress)
     n = workers or default_workers()
     out: list[Any] = []
     if n == 1 or len(items) <= 1:
-        for i, item in enumerate(items):
-            out.append(fn(item))
-            if progress is not None:
-                progress(i + 1, len(items))
+        try:
+            for i, item in enumerate(items):
+                out.append(fn(item))
+                if progress is not None:
+                    progress(i + 1, len(items))
+        except KeyboardInterrupt:
+            raise Interrupted(out) from None
         return out
-    with ProcessPoolExecutor(min(n, len(items))) as pool:
+    pool = ProcessPoolExecutor(min(n, len(items)))
+    try:
         for i, r in enumerate(pool.map(fn, items)):
             out.append(r)
             if progress is not None:
                 progress(i + 1, len(items))
+    except KeyboardInterrupt:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise Interrupted(out) from None
+    pool.shutdown()
     return out
 
 

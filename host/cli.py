@@ -163,19 +163,10 @@ def cmd_board(args: argparse.Namespace) -> int:
 
 
 def _progress(label: str):
-    """A one-line progress bar on stderr for long reports (silent when not a terminal)."""
-    if not sys.stderr.isatty():
-        return None
+    """The progress bar of long reports and campaigns (experiments.progress_bar)."""
+    from .experiments import progress_bar
 
-    def show(done: int, total: int) -> None:
-        if done == total or done % max(1, total // 100) == 0:
-            bar = "#" * (30 * done // total)
-            print(f"\r{label} [{bar:<30}] {done}/{total}", end="", file=sys.stderr,
-                  flush=True)
-            if done == total:
-                print(file=sys.stderr)
-
-    return show
+    return progress_bar(f"impctl {label}")
 
 
 def cmd_accuracy(args: argparse.Namespace) -> int:
@@ -386,10 +377,9 @@ def cmd_monitor(args: argparse.Namespace) -> int:
 
 def cmd_fuzz(args: argparse.Namespace) -> int:
     from . import fuzz
-    from .experiments import progress_bar
 
     r = fuzz.fuzz(args.frames, seed=args.seed, core=args.core,
-                  progress=progress_bar("impctl fuzz"), workers=args.workers,
+                  progress=_progress("fuzz"), workers=args.workers,
                   scheduler=args.scheduler)
     if args.json:
         print(json.dumps(r))

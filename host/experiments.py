@@ -254,19 +254,20 @@ def write_outputs(out: Path, sc, traj: closedloop.Trajectory, rig, report: dict,
 
 
 def progress_bar(label: str):
-    """A one-line progress bar on stderr when it is a terminal, else None."""
+    """A tqdm bar on stderr (items done, rate, time left) fed as ``show(done, total)``; None,
+    and so silent, when stderr is not a terminal."""
     if not sys.stderr.isatty():
         return None
-    width = 30
+    from tqdm import tqdm
+
+    bar: dict = {}
 
     def show(done: int, total: int) -> None:
-        if done != total and done % max(1, total // 100):
-            return
-        n = width * done // max(total, 1)
-        sys.stderr.write(f"\r{label} [{'#' * n}{'.' * (width - n)}] {100 * done // total:3d}%")
-        if done == total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        if "t" not in bar:
+            bar["t"] = tqdm(total=total, desc=label, leave=True)
+        bar["t"].update(done - bar["t"].n)
+        if done >= total:
+            bar["t"].close()
 
     return show
 

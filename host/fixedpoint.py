@@ -82,7 +82,14 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
              for j in range(-(-samples // chunk))]
     done = None if progress is None else \
         (lambda k, _n: progress(min(k * chunk, samples), samples))
-    results = campaign.run(_accuracy_chunk, items, workers, scheduler, done)
+    try:
+        results, interrupted = campaign.run(_accuracy_chunk, items, workers, scheduler,
+                                            done), False
+    except campaign.Interrupted as stop:  # Ctrl-C: the report over the chunks that finished
+        if not stop.done:
+            raise
+        results, interrupted = stop.done, True
+    samples = sum(item[2] for item in items[:len(results)])
     errs: dict[int, list[float]] = {1: [], 2: [], 3: []}
     mismatches = 0
     for m, e in results:
@@ -98,7 +105,7 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
                      "mean_err_lsb": float(e.mean()), "max_err_nm": float(e.max() * lsb),
                      "lsb_nm": lsb, "unit": "N" if n == 3 else "N·m"})
     return {"samples": samples, "seed": seed, "rate_hz": rate_hz, "k_max_n_per_m": domain.K_MAX,
-            "mismatches_vs_golden": mismatches, "axes": axes}
+            "mismatches_vs_golden": mismatches, "axes": axes, "interrupted": interrupted}
 
 
 WORKLOADS = ("worst", "worst+command", "worst+set", "typical", "idle")

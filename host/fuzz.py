@@ -342,4 +342,10 @@ def fuzz(frames: int, seed: int = 0, core: str = "z80", progress=None,
              for j in range(-(-frames // chunk))]
     done = None if progress is None else \
         (lambda k, _n: progress(min(k * chunk, frames), frames))
-    return merge(campaign.run(_fuzz_chunk, items, workers, scheduler, done))
+    try:
+        return {**merge(campaign.run(_fuzz_chunk, items, workers, scheduler, done)),
+                "interrupted": False}
+    except campaign.Interrupted as stop:  # Ctrl-C: the counts of the boards that finished
+        if not stop.done:
+            raise
+        return {**merge(stop.done), "interrupted": True}

@@ -70,10 +70,14 @@ def sweep(scenario: str, seeds: list[int], ks: list[float | None], bs: list[floa
     per (stiffness, damping): worst and median of final error, clearance, float deviation."""
     if scenario not in SWEEPABLE:
         raise ValueError(f"sweep: scenario {scenario!r} is not one of {', '.join(SWEEPABLE)}")
-    rows = campaign.run(_one, items(scenario, seeds, ks, bs, rate_hz, engine, duration_s),
-                        workers, scheduler, progress)
+    try:
+        rows, interrupted = campaign.run(
+            _one, items(scenario, seeds, ks, bs, rate_hz, engine, duration_s), workers,
+            scheduler, progress), False
+    except campaign.Interrupted as stop:  # Ctrl-C: the rows that finished
+        rows, interrupted = stop.done, True
     return {"scenario": scenario, "engine": engine, "rate_hz": rate_hz, "seeds": seeds,
-            "rows": rows, "summary": summary(rows)}
+            "rows": rows, "summary": summary(rows), "interrupted": interrupted}
 
 
 def summary(rows: list[dict]) -> list[dict]:

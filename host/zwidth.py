@@ -180,7 +180,12 @@ def grid(engines: tuple[str, ...], rates: tuple[float, ...], ks=K_GRID, bs=B_GRI
     jobs = [(e, float(r), c, k, b, core) for e in engines
             for r in (rates if e != "continuous" else (CONTINUOUS_HZ,))
             for c in cases for k in ks for b in bs]
-    return campaign.run(_run, jobs, workers, scheduler, progress)
+    try:
+        return campaign.run(_run, jobs, workers, scheduler, progress)
+    except campaign.Interrupted as stop:  # Ctrl-C: the trials that finished
+        if not stop.done:
+            raise
+        return stop.done
 
 
 @dataclass(frozen=True)

@@ -67,3 +67,24 @@ def test_cli_sweep_and_its_seed_lists(capsys, tmp_path):
                  "--workers", "1", "--json", "--out", str(tmp_path)]) == 0
     r = json.loads(capsys.readouterr().out)
     assert [row["seed"] for row in r["rows"]] == [0, 1] and len(r["files"]) == 4
+
+
+def _square_until_3(x: int) -> int:
+    if x == 3:
+        raise KeyboardInterrupt
+    return x * x
+
+
+def test_ctrl_c_stops_a_campaign_and_keeps_what_finished():
+    with pytest.raises(campaign.Interrupted) as stop:
+        campaign.run(_square_until_3, list(range(6)), workers=1)
+    assert stop.value.done == [0, 1, 4]
+
+    def stop_after_two(done: int, total: int) -> None:  # Ctrl-C once two chunks are in
+        if done >= 80:  # samples done
+            raise KeyboardInterrupt
+
+    for workers in (1, 2):
+        r = fixedpoint.accuracy(120, seed=5, workers=workers, chunk=40, progress=stop_after_two)
+        assert r["interrupted"] and r["samples"] == 80 and r["mismatches_vs_golden"] == 0
+    assert not fixedpoint.accuracy(80, seed=5, workers=1, chunk=40)["interrupted"]

@@ -223,3 +223,14 @@ def test_both_cores_implement_the_whole_core_interface_and_calibrate_lazily():
                            capture_output=True, text=True, check=True)
     assert fresh.stdout.strip() == "0"  # importing the module measures nothing
     assert cores.io_offsets()[(0xDB, -1)] > 0  # IN A,(n): its read comes after the fetch
+
+
+def test_docs_board_is_rendered_from_the_board_contract():
+    from pathlib import Path
+
+    from impctl.firmware import hardware
+
+    doc = (Path(__file__).parents[1] / "docs" / "board.md").read_text()
+    inside = doc.split("<!-- board-table:begin -->\n")[1].split("\n<!-- board-table:end -->")[0]
+    assert inside == hardware.board_markdown()
+    assert all(f"`{name}`" in inside for name in hardware.PORTS)

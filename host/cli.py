@@ -106,8 +106,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         _out_dir(args.out)
     if getattr(args, "vcd", None):
         _out_dir(str(Path(args.vcd).parent))
+    opts = experiments.RunOptions.of(args)
     if args.scenario == "compare":
-        report = experiments.compare(args)
+        report = experiments.compare(opts)
         text = experiments.format_compare
     elif args.scenario in FAULTS:
         report = run_fault(args.scenario, rate_hz=args.rate, seed=args.seed)
@@ -116,7 +117,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from impctl.protocol.codec import CommandError
 
         try:
-            report = experiments.run(args)
+            report = experiments.run(opts)
         except CommandError as e:
             raise UsageError(str(e)) from None
         text = experiments.format_report

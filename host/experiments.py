@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-import argparse
 import csv
 import functools
 import json
 import sys
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
+from impctl.protocol.limits import DEFAULT_RATE_HZ
 from impctl.reference import closedloop, scenarios
 
 from .buses import open_bus
@@ -17,12 +18,39 @@ from .recorder import HEADER, Recorder, stop_on_signals, trajectory_row
 from .twins import GoldenLaw
 
 
-def run(args: argparse.Namespace) -> dict:
+@dataclass(frozen=True)
+class RunOptions:
+    """One run of a scenario: what :func:`run` and :func:`compare` need (the CLI's ``run``
+    flags, in physical units)."""
+
+    scenario: str
+    seed: int = 0
+    rate: int = DEFAULT_RATE_HZ
+    engine: str = "rig"
+    duration: float | None = None
+    stiffness: np.ndarray | None = None
+    """3×3 stiffness, N/m (None: the scenario's)."""
+    damping: float | None = None
+    """Isotropic damping, N·s/m (None: the scenario's)."""
+    out: str | None = None
+    interface: str | None = None
+    channel: str | None = None
+    vcd: str | None = None
+    vcd_from: float = 0.0
+    vcd_to: float | None = None
+
+    @classmethod
+    def of(cls, ns: object) -> RunOptions:
+        """The options an object with the same attribute names carries (argparse's)."""
+        return cls(**{f.name: getattr(ns, f.name) for f in fields(cls) if hasattr(ns, f.name)})
+
+
+def run(args: RunOptions) -> dict:
     """Run ``args.scenario`` on the rig (three emulated axis boards, the CAN bus and the
     plant, with the float twin beside it) or on the float twin alone, summarise it, and write
     the run's files into ``args.out`` if given."""
     sc = with_impedance(scenarios.SCENARIOS[args.scenario](seed=args.seed),
-                        getattr(args, "stiffness", None), getattr(args, "damping", None),
+                        args.stiffness, args.damping,
                         int(args.rate))
     out = Path(args.out) if args.out else None
     extra: dict = {}
@@ -32,12 +60,11 @@ def run(args: argparse.Namespace) -> dict:
 
         mirror = open_bus(args.interface, args.channel) if args.interface else None
         rec = Recorder(out) if out is not None else None
-        vcd = getattr(args, "vcd", None)
+        vcd = args.vcd
         scope: dict = {}
         on_rig = None
         if vcd or out is not None:
-            on_rig = functools.partial(_record, scope, getattr(args, "vcd_from", 0.0),
-                                       getattr(args, "vcd_to", None))
+            on_rig = functools.partial(_record, scope, args.vcd_from, args.vcd_to)
         try:
             with stop_on_signals() as sig:
                 r = run_rig(sc, rate_hz=int(args.rate), duration_s=args.duration,
@@ -139,7 +166,7 @@ def with_impedance(sc: scenarios.Scenario, k: np.ndarray | None, b: float | None
     return replace(sc, command=cmd)
 
 
-def compare(args: argparse.Namespace) -> dict:
+def compare(args: RunOptions) -> dict:
     """figure3 and contact, each with the impedance controller (on ``args.engine``) and with
     the conventional one (IK of a straight-line path + joint PD, float, same plant, same
     rate and latency), side by side."""
@@ -147,8 +174,7 @@ def compare(args: argparse.Namespace) -> dict:
 
     sides: dict[str, dict] = {"impedance": {}, "conventional": {}}
     for name in ("figure3", "contact"):
-        sub = argparse.Namespace(**{**vars(args), "scenario": name, "out": None})
-        imp = run(sub)
+        imp = run(replace(args, scenario=name, out=None))
         sc = scenarios.SCENARIOS[name](seed=args.seed)
         latency = imp.get("twin_latency", {}).get("max", 0.5)
         traj = closedloop.run_float(sc, rate_hz=args.rate, duration_s=args.duration,

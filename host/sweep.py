@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -21,29 +20,12 @@ ROW_KEYS = ("scenario", "engine", "rate_hz", "seed", "k_n_per_m", "b_ns_per_m",
             "max_deviation_from_float_m", "overruns", "error")
 
 
-@dataclass(frozen=True)
-class RunOptions:
-    """What ``experiments.run`` needs to know about one run (the attributes of the CLI's
-    ``run`` arguments)."""
-
-    scenario: str
-    seed: int = 0
-    rate: int = 50
-    engine: str = "rig"
-    duration: float | None = None
-    stiffness: np.ndarray | None = None
-    damping: float | None = None
-    out: str | None = None
-    interface: str | None = None
-    channel: str | None = None
-
-
 def _one(item: tuple) -> dict:
     """One work item: (scenario, seed, k or None, b or None, rate, engine, duration) -> its
     row. A stiffness the firmware built for the rate refuses is a row with ``error``."""
     from impctl.protocol.codec import CommandError
 
-    from .experiments import run
+    from .experiments import RunOptions, run
 
     scenario, seed, k, b, rate, engine, duration = item
     row = {"scenario": scenario, "engine": engine, "rate_hz": rate, "seed": seed,

@@ -60,3 +60,16 @@ def test_compare_reports_both_controllers_side_by_side(capsys):
     assert imp["collisions"] == 0 and conv["collisions"] > 0
     assert abs(imp["contact_force_n"] - imp["expected_force_n"]) < 0.05 * imp["expected_force_n"]
     assert conv["contact_force_n"] > 0
+
+
+def test_the_readme_python_example_runs(capsys):
+    """The README's Python API block, executed as written."""
+    from pathlib import Path
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    block = readme.split("<!-- api-example:begin -->\n```python\n")[1].split("```")[0]
+    exec(compile(block, "README.md", "exec"), {})
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("final error ") and " mm, clearance " in out[0]
+    assert out[1].startswith("contact ") and "K·penetration" in out[1]
+    assert out[2].endswith(" routines") and out[3].startswith("0 [")

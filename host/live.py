@@ -8,9 +8,7 @@ the bus; ``Monitor`` decodes the boards' JOINT_STATE and AXIS_STATUS frames into
 
 from __future__ import annotations
 
-import signal
 import sys
-import threading
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -120,67 +118,59 @@ def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | N
     rig.bus.listeners.append(mirror)
     report = ServeReport()
     dropped: Counter[str] = Counter()
-    stop = {"why": None}
-
-    def on_signal(signum, _frame):
-        stop["why"] = signal.Signals(signum).name
-
-    main_thread = threading.current_thread() is threading.main_thread()
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)} \
-        if main_thread else {}
+    from .recorder import stop_on_signals
     from .supervisor import Supervisor
 
     sup = Supervisor(rig)  # the rig's own supervisor: heartbeats, the initial hold
     hold_cmd = hold_command(start) if hold else None
-    try:
-        rig.boot(midway=lambda: sup.period(hold_cmd))
-        t0 = time.monotonic()
-        next_report, late_then = t0 + report_every_s, 0
-        next_status = t0
-        ticks = None if duration_s is None else round(duration_s * rate_hz)
-        k = 0
-        while (ticks is None or k < ticks) and stop["why"] is None:
-            while (msg := receive(bus, 0.0, dropped)) is not None:
-                if msg.arbitration_id not in wanted:
-                    continue
-                key = (msg.arbitration_id, bytes(msg.data))
-                if echoes[key]:
-                    echoes[key] -= 1
-                    continue
-                rig.bus.submit(EXTERNAL, msg, rig.t)
-                report.external_frames += 1
-            rig.step(midway=lambda: sup.period(None))
-            rig.trim(history)
+    with stop_on_signals() as stop:  # stop["signal"]: SIGINT or SIGTERM, once one arrived
+        try:
+            rig.boot(midway=lambda: sup.period(hold_cmd))
+            t0 = time.monotonic()
+            next_report, late_then = t0 + report_every_s, 0
+            next_status = t0
+            ticks = None if duration_s is None else round(duration_s * rate_hz)
+            k = 0
+            while (ticks is None or k < ticks) and stop["signal"] is None:
+                while (msg := receive(bus, 0.0, dropped)) is not None:
+                    if msg.arbitration_id not in wanted:
+                        continue
+                    key = (msg.arbitration_id, bytes(msg.data))
+                    if echoes[key]:
+                        echoes[key] -= 1
+                        continue
+                    rig.bus.submit(EXTERNAL, msg, rig.t)
+                    report.external_frames += 1
+                rig.step(midway=lambda: sup.period(None))
+                rig.trim(history)
+                if writer is not None:
+                    writer.file.flush()
+                k += 1
+                if on_tick is not None:
+                    on_tick(rig)
+                if realtime:
+                    ahead = k / rate_hz - (time.monotonic() - t0)
+                    if ahead > 0:
+                        time.sleep(ahead)
+                    elif ahead < -1.0 / rate_hz:
+                        report.late_ticks += 1
+                    now = time.monotonic()
+                    if now >= next_status:  # the rig's own status, for impctl monitor
+                        bus.send(rig_status(k, report.late_ticks))
+                        next_status = now + RIG_STATUS_EVERY_S
+                    if now >= next_report:
+                        print(f"impctl rig: {now - t0:.0f} s, {k} periods; late (deadline missed) "
+                              f"{report.late_ticks - late_then} in the last "
+                              f"{report_every_s:g} s, {report.late_ticks} in all",
+                              file=report_to, flush=True)
+                        next_report, late_then = now + report_every_s, report.late_ticks
+            report.ticks = k
+            report.wall_s = time.monotonic() - t0
+            report.stopped_by = stop["signal"] or "duration"
+            report.dropped = dict(dropped)
+        finally:
             if writer is not None:
-                writer.file.flush()
-            k += 1
-            if on_tick is not None:
-                on_tick(rig)
-            if realtime:
-                ahead = k / rate_hz - (time.monotonic() - t0)
-                if ahead > 0:
-                    time.sleep(ahead)
-                elif ahead < -1.0 / rate_hz:
-                    report.late_ticks += 1
-                now = time.monotonic()
-                if now >= next_status:  # the rig's own status, for impctl monitor
-                    bus.send(rig_status(k, report.late_ticks))
-                    next_status = now + RIG_STATUS_EVERY_S
-                if now >= next_report:
-                    print(f"impctl rig: {now - t0:.0f} s, {k} periods; late (deadline missed) "
-                          f"{report.late_ticks - late_then} in the last "
-                          f"{report_every_s:g} s, {report.late_ticks} in all",
-                          file=report_to, flush=True)
-                    next_report, late_then = now + report_every_s, report.late_ticks
-        report.ticks = k
-        report.wall_s = time.monotonic() - t0
-        report.stopped_by = stop["why"] or "duration"
-        report.dropped = dict(dropped)
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        if writer is not None:
-            writer.stop()
+                writer.stop()
     sym = rig.fw.image.symbols
     report.x_final = spherical.forward(rig.plant.q).tolist()
     report.commits = {n: b.read_ram(sym["commits"], 1)[0] for n, b in rig.boards.items()}

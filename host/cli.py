@@ -613,9 +613,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_campaign_args(fz)
     fz.set_defaults(func=cmd_fuzz)
 
+    from impctl.reference.scenarios import SCENARIOS
+
     sw = sub.add_parser("sweep", help="a scenario over seeds and a stiffness/damping grid, "
                                       "one row per run, on every core")
-    sw.add_argument("scenario", choices=["figure3", "contact", "free"])
+    sw.add_argument("scenario", choices=SCENARIOS)
     sw.add_argument("--seeds", default="0-4", help="seeds: 0-4, 0,3,7 or 0-2,9 (default 0-4)")
     sw.add_argument("--stiffness", default=None,
                     help="isotropic stiffness grid, N/m (comma-separated; default the "
@@ -633,7 +635,6 @@ def build_parser() -> argparse.ArgumentParser:
     sw.set_defaults(func=cmd_sweep)
 
     r = sub.add_parser("run", help="run one of the paper's experiments closed-loop")
-    from impctl.reference.scenarios import SCENARIOS
 
     from .faults import FAULTS
 

@@ -313,24 +313,22 @@ def _fuzz_chunk(item: tuple[int, int, int, str]) -> dict:
     return Fuzzer([seed, j], core).run(frames)
 
 
+SUMMED = ("frames", "crashes", "accepted_invalid", "pc_outside_rom", "stack_overflow",
+          "mismatches_vs_golden", "valid_sets_sent", "valid_sets_committed", "simulated_s")
+"""The counts of a fuzz run that add up over boards."""
+
+
 def merge(results: list[dict]) -> dict:
     """The counts of several fuzz runs added up (``firmware_commits_mod_256``: each board's
     commit counter, in item order)."""
-    out: dict = {"frames": 0, "crashes": 0, "accepted_invalid": 0, "pc_outside_rom": 0,
-                 "stack_overflow": 0, "mismatches_vs_golden": 0, "valid_sets_sent": 0,
-                 "valid_sets_committed": 0, "firmware_commits_mod_256": [],
-                 "rejected": Counter(),
-                 "by_kind": Counter(), "simulated_s": 0.0, "boards": len(results)}
+    rejected: Counter[str] = Counter()
+    by_kind: Counter[str] = Counter()
     for r in results:
-        for key in ("frames", "crashes", "accepted_invalid", "pc_outside_rom", "stack_overflow",
-                    "mismatches_vs_golden", "valid_sets_sent", "valid_sets_committed",
-                    "simulated_s"):
-            out[key] += r[key]
-        out["firmware_commits_mod_256"].append(r["firmware_commits_mod_256"])
-        out["rejected"].update(r["rejected"])
-        out["by_kind"].update(r["by_kind"])
-    out["rejected"], out["by_kind"] = dict(out["rejected"]), dict(out["by_kind"])
-    return out
+        rejected.update(r["rejected"])
+        by_kind.update(r["by_kind"])
+    return {**{key: sum(r[key] for r in results) for key in SUMMED},
+            "firmware_commits_mod_256": [r["firmware_commits_mod_256"] for r in results],
+            "rejected": dict(rejected), "by_kind": dict(by_kind), "boards": len(results)}
 
 
 def fuzz(frames: int, seed: int = 0, core: str = "z80", progress=None,

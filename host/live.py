@@ -246,8 +246,7 @@ def e2e_reports(bus: can.BusABC, timeout_s: float = 1.0, want: int = 3,
     drain(bus)
     t_end = time.monotonic() + timeout_s
     next_ping = 0.0
-    done = lambda: sum(1 for n in got if n in crcs) >= want  # noqa: E731
-    while not done() and time.monotonic() < t_end:
+    while sum(1 for n in got if n in crcs) < want and time.monotonic() < t_end:
         if time.monotonic() >= next_ping:
             bus.send(can.Message(arbitration_id=ping.frame_id, data=ping.encode({"TARGET": 0}),
                                  is_extended_id=False))

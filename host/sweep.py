@@ -9,10 +9,13 @@ import json
 from pathlib import Path
 
 import numpy as np
+from impctl.protocol.codec import CommandError
+from impctl.reference.scenarios import SCENARIOS
 
 from . import campaign
+from .experiments import RunOptions, run
 
-SWEEPABLE = ("figure3", "contact", "free")
+SWEEPABLE = tuple(SCENARIOS)
 """Scenarios whose command a sweep may give another stiffness and damping."""
 ROW_KEYS = ("scenario", "engine", "rate_hz", "seed", "k_n_per_m", "b_ns_per_m",
             "final_error_m", "min_clearance_m", "collisions", "time_to_target_s",
@@ -23,10 +26,6 @@ ROW_KEYS = ("scenario", "engine", "rate_hz", "seed", "k_n_per_m", "b_ns_per_m",
 def _one(item: tuple) -> dict:
     """One work item: (scenario, seed, k or None, b or None, rate, engine, duration) -> its
     row. A stiffness the firmware built for the rate refuses is a row with ``error``."""
-    from impctl.protocol.codec import CommandError
-
-    from .experiments import RunOptions, run
-
     scenario, seed, k, b, rate, engine, duration = item
     row = {"scenario": scenario, "engine": engine, "rate_hz": rate, "seed": seed,
            "k_n_per_m": k, "b_ns_per_m": b}

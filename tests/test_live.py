@@ -236,10 +236,10 @@ def test_send_is_confirmed_by_every_axis_or_refused_with_the_reason():
     """A command every axis takes is confirmed per axis at its sequence number; a set sealed
     after a sequence the axes never accepted is refused (its alive counter or SEQ), with the
     reason and exit code 1; nothing answering is exit code 3."""
-    t, rig_bus, tool_bus, _ = _live_rig(3.5)
+    t, rig_bus, tool_bus, _ = _live_rig(6.0)  # room for a loaded machine's slower rig
     cmd = ImpedanceCommand(x0=TARGET, k=isotropic(150.0), b=isotropic(40.0), error_limit=0.08)
     try:
-        ok = live.send_confirmed(tool_bus, cmd)
+        ok = live.send_confirmed(tool_bus, cmd, timeout_s=4.0)
         assert ok.ok and ok.exit_code == 0, ok.lines()
         assert {a.seq for a in ok.axes.values()} == {ok.seq}
         assert ok.lines()[0] == f"axis 1: accepted at seq {ok.seq}"

@@ -4,6 +4,12 @@ Syntax per line: ``[label[:]] [mnemonic operands] [; comment]``. A label must st
 or end in ``:``. Directives: ``ORG``, ``EQU``, ``DB``/``DEFB``/``DEFM``, ``DW``/``DEFW``,
 ``DS``/``DEFS`` (size[, fill]), ``INCLUDE "file"``, ``END``. Expressions: see :mod:`expr`.
 
+Macros, as pasmo writes them: ``name MACRO [param, ...]`` … ``ENDM`` defines one (the
+parameters are replaced as whole words by the arguments of a use, ``name arg, ...``);
+``REPT count`` … ``ENDM`` (or ``ENDR``) repeats a block (the count: a number, or an
+expression of EQUs defined above it); ``LOCAL name, ...`` inside either makes those labels
+new at each expansion. An error inside an expansion names the body's line and the use.
+
 Encoding is delegated to the ``z80`` package's instruction classes (one encoder for the whole
 documented instruction set); parsing, symbols, directives, errors and outputs are ours. Any
 error is reported as ``file:line: message`` and no image is produced.
@@ -11,11 +17,12 @@ error is reported as ``file:line: message`` and no image is produced.
 
 from __future__ import annotations
 
+import contextlib
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from z80 import _instr as zi
+import z80 as zi
 
 from .expr import ExprError, Undefined, evaluate
 from .timing import tstates
@@ -41,6 +48,9 @@ _COND_MNEMONICS = {"jp", "jr", "call", "ret"}
 _ALU_ONE = {"sub", "and", "or", "xor", "cp"}
 _DIRECTIVES = {"org", "equ", "db", "defb", "defm", "dw", "defw", "ds", "defs", "include",
                "end"}
+_BLOCKS = {"macro", "rept"}
+_BLOCK_ENDS = {"endm", "endr"}
+_MAX_DEPTH = 16
 _INDEXED = re.compile(r"^(ix|iy)\s*([+-].*)?$", re.IGNORECASE)
 _LABEL = re.compile(r"^([A-Za-z_.][A-Za-z0-9_.]*)\s*(:?)")
 
@@ -60,9 +70,21 @@ class Line:
     file: str
     number: int
     text: str
+    expanded_at: str = ""
+    """Where the macro or REPT this line is the body of was used ("" outside one)."""
 
     def where(self) -> str:
-        return f"{self.file}:{self.number}"
+        at = f" (in the expansion at {self.expanded_at})" if self.expanded_at else ""
+        return f"{self.file}:{self.number}{at}"
+
+
+@dataclass(frozen=True)
+class Macro:
+    """A MACRO's parameters and body lines, as written."""
+
+    name: str
+    params: tuple[str, ...]
+    body: tuple[Line, ...]
 
 
 @dataclass
@@ -153,6 +175,12 @@ def strip_comment(text: str) -> str:
     return text
 
 
+def _split_comment(text: str) -> tuple[str, str, str]:
+    """(code, ";" or "", comment) of a line."""
+    code = strip_comment(text)
+    return code, text[len(code):len(code) + 1], text[len(code) + 1:]
+
+
 def _wrapped(text: str) -> bool:
     """True if the whole of ``text`` is one parenthesised group."""
     if not (text.startswith("(") and text.endswith(")")):
@@ -173,6 +201,9 @@ class Assembler:
                  include_dirs: list[Path] | None = None) -> None:
         self.defines = dict(defines or {})
         self.include_dirs = [Path(d) for d in include_dirs or []]
+        self.macros: dict[str, Macro] = {}
+        self._early: dict[str, int] = {k.lower(): v for k, v in self.defines.items()}
+        self._expansions = 0
 
     # -- reading -------------------------------------------------------------------------------
     def _read(self, path: Path, stack: tuple[Path, ...], at: Line | None) -> list[Statement]:
@@ -201,19 +232,147 @@ class Assembler:
         return out
 
     def _statements(self, text: str, name: str) -> list[Statement]:
-        """The statements of one source text (blank and comment-only lines dropped)."""
-        out = []
-        for n, raw in enumerate(text.splitlines(), 1):
-            line = Line(name, n, raw)
+        """The statements of one source text (blank and comment-only lines dropped), its macros
+        and REPT blocks expanded."""
+        lines = [Line(name, n, raw) for n, raw in enumerate(text.splitlines(), 1)]
+        return self._expand(lines, 0)
+
+    @staticmethod
+    def _head(line: Line) -> tuple[str | None, str, str]:
+        """(label, first word lower-cased, the rest) of a line, without checking the word."""
+        text = strip_comment(line.text).rstrip()
+        m = _LABEL.match(text.lstrip())
+        label = None
+        body = text.strip()
+        if m and (m.group(2) or not text[:1].isspace()):
+            label, body = m.group(1), text.lstrip()[m.end():].strip()
+        parts = body.split(None, 1)
+        word = parts[0].lower() if parts else ""
+        if label and not m.group(2) and word != "macro" and \
+                label.lower() in (_MNEMONICS.keys() | _DIRECTIVES | _BLOCKS | _BLOCK_ENDS):
+            # a mnemonic in column 0 ("nop", "endm"), not a label
+            parts = text.split(None, 1)
+            label, word = None, parts[0].lower()
+        return label, word, parts[1] if len(parts) > 1 else ""
+
+    def _block(self, lines: list[Line], i: int) -> tuple[list[Line], int]:
+        """The body of the MACRO or REPT opened at ``lines[i]`` and the index after its end."""
+        depth, j = 1, i + 1
+        while j < len(lines):
+            _, word, _ = self._head(lines[j])
+            depth += word in _BLOCKS
+            depth -= word in _BLOCK_ENDS
+            if depth == 0:
+                return lines[i + 1:j], j + 1
+            j += 1
+        raise AsmError([f"{lines[i].where()}: {self._head(lines[i])[1].upper()} without ENDM"])
+
+    def _expand(self, lines: list[Line], depth: int) -> list[Statement]:
+        out: list[Statement] = []
+        i = 0
+        while i < len(lines):
+            line = lines[i]
+            label, word, rest = self._head(line)
             try:
+                if word == "macro":
+                    body, i = self._block(lines, i)
+                    self._define(line, label, rest, body)
+                    continue
+                if word == "rept":
+                    body, i = self._block(lines, i)
+                    count = self._count(rest)
+                    if label:
+                        out.append(Statement(line, label, None, []))
+                    for _ in range(count):
+                        out.extend(self._instance(line, body, {}, depth))
+                    continue
+                if word in _BLOCK_ENDS:
+                    raise ExprError(f"{word.upper()} without MACRO or REPT")
+                if word == "local":
+                    raise ExprError("LOCAL outside a MACRO or REPT body")
+                if word in self.macros:
+                    mac = self.macros[word]
+                    args = split_args(rest) if rest.strip() else []
+                    if len(args) != len(mac.params):
+                        raise ExprError(f"macro '{mac.name}' takes {len(mac.params)} "
+                                        f"argument(s), got {len(args)}")
+                    if label:
+                        out.append(Statement(line, label, None, []))
+                    out.extend(self._instance(line, list(mac.body),
+                                              dict(zip(mac.params, args, strict=True)), depth))
+                    i += 1
+                    continue
                 st = self._parse(line)
             except ExprError as e:
                 raise AsmError([f"{line.where()}: {e}"]) from None
-            if st is not None:
-                out.append(st)
-                if st.op == "end":  # END ends the source: later lines are not read
-                    break
+            i += 1
+            if st is None:
+                continue
+            out.append(st)
+            if st.op == "equ":
+                self._note_equ(st)
+            if st.op == "end":  # END ends the source: later lines are not read
+                break
         return out
+
+    def _define(self, line: Line, name: str | None, rest: str, body: list[Line]) -> None:
+        if not name:
+            raise ExprError("MACRO needs a name")
+        key = name.lower()
+        if key in _MNEMONICS or key in _DIRECTIVES or key in _BLOCKS or key in _BLOCK_ENDS:
+            raise ExprError(f"'{name}' is an instruction or directive, not a macro name")
+        if key in self.macros:
+            raise ExprError(f"macro '{name}' is defined twice")
+        params = tuple(p.strip() for p in split_args(rest)) if rest.strip() else ()
+        for p in params:
+            if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", p):
+                raise ExprError(f"macro parameter '{p}' is not a name")
+        self.macros[key] = Macro(name, params, tuple(body))
+
+    def _early_value(self, name: str) -> int:
+        """A symbol's value before the passes: the defines and the EQUs known so far."""
+        if name.lower() in self._early:
+            return self._early[name.lower()]
+        raise Undefined(name)
+
+    def _count(self, text: str) -> int:
+        try:
+            n = evaluate(text.strip(), self._early_value, 0)
+        except Undefined as e:
+            raise ExprError(f"REPT needs a count known where it stands ({e})") from None
+        if not 0 <= n <= 4096:
+            raise ExprError(f"REPT count {n} is outside 0..4096")
+        return n
+
+    def _note_equ(self, st: Statement) -> None:
+        """Keep an EQU's value if it is known already (REPT counts may use it)."""
+        with contextlib.suppress(Undefined, ExprError):
+            self._early[st.label.lower()] = evaluate(st.args[0], self._early_value, 0)
+
+    def _instance(self, at: Line, body: list[Line], args: dict[str, str],
+                  depth: int) -> list[Statement]:
+        """One expansion of ``body`` used at ``at``: parameters replaced, LOCAL labels renamed."""
+        if depth >= _MAX_DEPTH:
+            raise AsmError([f"{at.where()}: macros nested deeper than {_MAX_DEPTH}"])
+        self._expansions += 1
+        subst = {k.lower(): v for k, v in args.items()}
+        lines: list[Line] = []
+        for b in body:
+            _, word, rest = self._head(b)
+            if word == "local":
+                for name in split_args(rest):
+                    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name.strip()):
+                        raise AsmError([f"{b.where()}: LOCAL name '{name}' is not a name"])
+                    subst[name.strip().lower()] = f"{name.strip()}._{self._expansions}"
+                continue
+            text = b.text
+            if subst:
+                code, semi, comment = _split_comment(text)
+                code = re.sub(r"[A-Za-z_.][A-Za-z0-9_.]*",
+                              lambda m: subst.get(m.group(0).lower(), m.group(0)), code)
+                text = code + semi + comment
+            lines.append(Line(b.file, b.number, text, at.where()))
+        return self._expand(lines, depth + 1)
 
     def _find(self, here: Path, name: str) -> Path:
         """An INCLUDE file: beside the including file first, then in the include dirs."""
@@ -228,11 +387,11 @@ class Assembler:
             return None
         label = None
         body = text
-        m = _LABEL.match(text)
+        m = _LABEL.match(text.lstrip())
         if m and (m.group(2) or (not text[0].isspace() and m.group(1).lower() not in
                                  _MNEMONICS and m.group(1).lower() not in _DIRECTIVES)):
             label = m.group(1)
-            body = text[m.end():]
+            body = text.lstrip()[m.end():]
         body = body.strip()
         if not body:
             return Statement(line, label, None, [])
@@ -240,7 +399,7 @@ class Assembler:
         op = parts[0].lower()
         args = split_args(parts[1]) if len(parts) > 1 else []
         if op not in _MNEMONICS and op not in _DIRECTIVES:
-            raise ExprError(f"unknown instruction or directive '{parts[0]}'")
+            raise ExprError(f"unknown instruction, directive or macro '{parts[0]}'")
         if op == "equ" and label is None:
             raise ExprError("EQU needs a name")
         return Statement(line, label, op, args)

@@ -12,7 +12,6 @@
         INCLUDE "impctl.inc"
 
 FW_VERSION      EQU 2
-RX_PER_ISR      EQU CAN_RX_FIFO_DEPTH
 WAIT_LOOPS      EQU 30
 CMD_DEADLINE    EQU (CLOCK_HZ_K * 1000 / RATE_HZ - CMD_STEP_T) / 16 ; tick time after which
                                         ; no command step starts (it would reach the edge)
@@ -41,6 +40,11 @@ activate        EQU RAM_START + 0x1A    ; byte: a HEARTBEAT asked to adopt it (H
 r_crc           EQU RAM_START + 0x1B    ; byte: SET_CRC of the latest committed set
 u_crc           EQU RAM_START + 0x1C    ; byte: SET_CRC of the set in use (in every partial's CRC)
 tx_buf          EQU RAM_START + 0x20    ; 8 bytes
+id_js           EQU RAM_START + 0x28    ; word: this node's JOINT_STATE identifier
+id_part         EQU RAM_START + 0x2A    ; word: its PARTIAL identifier
+id_stat         EQU RAM_START + 0x2C    ; word: its AXIS_STATUS identifier
+ci_js           EQU RAM_START + 0x2E    ; byte: CRC-8 register after id_js (crc_ids)
+ci_part         EQU RAM_START + 0x2F    ; byte: CRC-8 register after id_part
 in_th           EQU RAM_START + 0x30    ; law inputs
 in_ph           EQU RAM_START + 0x32
 in_rho          EQU RAM_START + 0x34
@@ -152,6 +156,24 @@ init_need:
         djnz init_need
         xor 7
         ld (part_need), a
+        ld hl, ID_JOINT_STATE_BASE      ; this node's identifiers and their CRC-8 starts
+        call node_id_plus
+        ld (id_js), hl
+        ld hl, ID_PARTIAL_BASE
+        call node_id_plus
+        ld (id_part), hl
+        ld hl, ID_AXIS_STATUS_BASE
+        call node_id_plus
+        ld (id_stat), hl
+        ld hl, crc_ids - 1
+        call node_id_plus
+        ld a, (hl)
+        ld (ci_js), a
+        inc hl
+        inc hl
+        inc hl
+        ld a, (hl)
+        ld (ci_part), a
         out (PORT_WDT), a
         ld hl, set_a
         ld (p_w), hl
@@ -323,16 +345,13 @@ tick_slot:
         ld (tx_buf + OFS_JOINT_STATE_FLAGS), a
         xor a
         ld (tx_buf + 6), a
-        ld hl, ID_JOINT_STATE_BASE
-        call node_id_plus
-        push hl
-        ld bc, tx_buf
-        call crc8_frame                 ; E2E: CRC-8 over the identifier and bytes 0..6
+        ld a, (ci_js)                   ; E2E: CRC-8 over the identifier and bytes 0..6
+        ld hl, tx_buf
+        call crc8_7
         xor 0FFh
         ld (tx_buf + OFS_JOINT_STATE_CRC), a
-        pop hl
-        ld b, DLC_JOINT_STATE
-        call can_send
+        ld hl, (id_js)
+        call can_send8                  ; DLC_JOINT_STATE
         ; adopt a freshly committed parameter set (interrupts off: two pointer swaps), once the
         ; supervisor's HEARTBEAT said so: every axis has it then, and all adopt it at this tick
         di
@@ -535,24 +554,21 @@ pc_axis:
         push bc
         push de
         ld a, c                         ; check slot n - 1
-        add a, ID_PARTIAL_BASE + 1
-        ld l, a
-        ld h, 0
-        ld a, c
         add a, a
         add a, a
         add a, a
-        add a, rx_part & 0FFh
-        ld c, a
-        ld a, 0
-        adc a, rx_part >> 8
-        ld b, a                         ; BC -> slot
-        push bc
-        call crc8_partial
-        pop hl
-        ld de, 7
+        ld e, a
+        ld d, 0
+        ld hl, rx_part
+        add hl, de                      ; HL -> slot
+        ld e, c
+        push hl
+        ld hl, crc_ids + 3              ; the CRC starts after PARTIAL_n's identifier
         add hl, de
-        cp (hl)                         ; CRC
+        ld a, (hl)
+        pop hl
+        call crc8_partial
+        cp (hl)                         ; CRC (HL -> byte 7)
         pop de
         pop bc
         jr nz, pc_bad
@@ -633,72 +649,42 @@ send_partial:
         ld (hl), d
         ld a, (tick_count)
         ld (tx_buf + 6), a
-        ld hl, ID_PARTIAL_BASE
-        call node_id_plus
-        push hl
-        ld bc, tx_buf
+        ld a, (ci_part)
+        ld hl, tx_buf
         call crc8_partial
         ld (tx_buf + 7), a
-        pop hl
-        ld b, DLC_PARTIAL
-        jp can_send
+        ld hl, (id_part)
+        jp can_send8                    ; DLC_PARTIAL
 
 ; ---------------------------------------------------------------------------------------------
-; crc8_frame -- CRC-8 SAE J1850 register (init FFh) over (id lo, id hi, 7 data bytes).
-;   in: HL = identifier, BC -> the 7 data bytes;  out: A = the CRC register, not yet closed
-;   by the xorout (crc8_partial adds a byte, then closes it);  clobbers: AF, DE, HL
-;   T-states: 238 (RET included)
+; crc8_7 -- the CRC-8 SAE J1850 register continued over 7 data bytes (a frame's data 0..6).
+;   in: A = the register after the identifier (crc_ids: the two identifier bytes are the same
+;   every time, so their steps are done by the generator), HL -> the 7 bytes
+;   out: A = the register, not yet closed by the xorout (crc8_partial adds a byte, then closes
+;   it), HL -> the byte after them;  clobbers: AF, DE, HL;  T-states: 185 (RET included)
 ; ---------------------------------------------------------------------------------------------
-crc8_frame:
+crc8_7:
         ld d, crc_table >> 8
-        ld a, 0FFh
-        xor l
-        ld e, a
-        ld a, (de)
-        xor h
-        ld e, a
-        ld a, (de)
-        ld h, b
-        ld l, c                         ; HL -> the data bytes
+        REPT 7
         xor (hl)
         inc hl
         ld e, a
         ld a, (de)
-        xor (hl)
-        inc hl
-        ld e, a
-        ld a, (de)
-        xor (hl)
-        inc hl
-        ld e, a
-        ld a, (de)
-        xor (hl)
-        inc hl
-        ld e, a
-        ld a, (de)
-        xor (hl)
-        inc hl
-        ld e, a
-        ld a, (de)
-        xor (hl)
-        inc hl
-        ld e, a
-        ld a, (de)
-        xor (hl)
-        inc hl
-        ld e, a
-        ld a, (de)
+        ENDM
         ret
 
-; crc8_partial -- crc8_frame continued over the in-use set's identity (u_crc) as a ninth byte,
+; crc8_partial -- crc8_7 continued over the in-use set's identity (u_crc) as a ninth byte,
 ; then closed (xorout FFh): a partial computed from another parameter set fails the check, so
 ; the three shares of one F always come from the same set.
-;   in/out, clobbers: as crc8_frame;  T-states: crc8_frame's + 26
+;   in/out, clobbers: as crc8_7;  T-states: crc8_7's + 42
 crc8_partial:
-        call crc8_frame
-        ld hl, u_crc
+        call crc8_7
+        ld de, u_crc
+        ex de, hl
         xor (hl)
+        ex de, hl
         ld e, a
+        ld d, crc_table >> 8
         ld a, (de)
         xor 0FFh
         ret
@@ -772,10 +758,8 @@ st_age2:
         ld (tx_buf + OFS_AXIS_STATUS_AGE_MAX), a
         ld a, (safe)
         ld (tx_buf + OFS_AXIS_STATUS_SAFE), a
-        ld hl, ID_AXIS_STATUS_BASE
-        call node_id_plus
-        ld b, DLC_AXIS_STATUS
-        jp can_send
+        ld hl, (id_stat)
+        jp can_send8                    ; DLC_AXIS_STATUS
 
 ; ---------------------------------------------------------------------------------------------
 ; send_e2e -- queue AXIS_E2E_<node>: the last accepted SEQ and the rejection counters.
@@ -795,43 +779,41 @@ send_e2e:
         jp can_send
 
 ; ---------------------------------------------------------------------------------------------
-; isr_can_rx -- CAN receive: up to RX_PER_ISR frames per entry.
-;   JOINT_STATE_n (n = 1..3, DLC >= 2): rx_pos[n] = POSITION, rx_age[n] = 0
-;   CMD record k: checked by rx_e2e (DLC 8, CRC, alive counter of the pending set) and
-;     rec_limits, then six bytes into the written set at 6k and bit k of rx_mask
-;   COMMIT: checked by rx_e2e, then SEQ = last + 1, rx_mask = RECORDS, no record out of
-;     limits, row_limits, set_crc = SET_CRC;
-;     accepted: written <-> committed, fresh = 1. Accepted or not, the written set then starts
-;     again from the committed one (impctl.firmware.acceptance is the golden model)
+; isr_can_rx -- CAN receive: the frame at the head of the RX FIFO (the interrupt stays asserted
+; while the FIFO holds frames, so each frame has its own entry). It works in the alternate
+; registers (the main line never uses them), so it saves nothing on the stack.
+;   HEARTBEAT (data frame): hb_age = 0; COUNTER into the break window; HB_ACTIVATE -> activate
+;   JOINT_STATE_n (n = 1..3): DLC 8, CRC-8 (read straight from the controller's data ports)
+;     and a TICK other than the last one taken: rx_pos[n] = POSITION, js_tick[n], rx_age[n] = 0;
+;     else js_bad counts it and the last good state stays (and ages)
+;   PARTIAL_n: the first of a tick, DLC 8, raw into slot n - 1 of rx_part (part_check checks it)
+;   CMD record k or COMMIT (data frames): queued for cmd_step (k, DLC, data)
 ;   PING (DLC 1, TARGET 0 or ours): ping_pending
 ;   anything else, remote frames included: popped and ignored
-;   clobbers: nothing
+;   clobbers: nothing (AF', BC', DE', HL')
 ; ---------------------------------------------------------------------------------------------
 isr_can_rx:
-        push af
-        push bc
-        push de
-        push hl
-        ld b, RX_PER_ISR
-rx_next:
-        push bc
+        ex af, af'
+        exx
         in a, (PORT_CAN_STATUS)
-        and CAN_ST_RX_AVAIL
-        jp z, rx_done
+        rrca                            ; CF = CAN_ST_RX_AVAIL (bit 0)
+        jp nc, rx_exit
         in a, (PORT_CAN_RX_DLC)
-        bit 7, a
-        jp nz, rx_pop                   ; remote frame
-        ld c, a                         ; C = DLC
+        ld c, a                         ; C = DLC (bit 7 set: a remote frame)
         in a, (PORT_CAN_RX_IDH)
-        ld h, a
-        in a, (PORT_CAN_RX_IDL)
-        ld l, a
-        ld a, h                         ; HEARTBEAT: the supervisor is alive
         or a
-        jr nz, rx_not_hb
-        ld a, l
-        cp ID_HEARTBEAT
-        jr nz, rx_not_hb
+        jp nz, rx_high
+        in a, (PORT_CAN_RX_IDL)
+        sub ID_JOINT_STATE_BASE + 1
+        cp 3
+        jr c, rx_state
+        sub ID_PARTIAL_BASE - ID_JOINT_STATE_BASE
+        cp 3
+        jp c, rx_partial
+        cp (ID_HEARTBEAT - ID_PARTIAL_BASE - 1) & 0FFh
+        jp nz, rx_pop
+        bit 7, c                        ; ---- HEARTBEAT: the supervisor is alive
+        jp nz, rx_pop
         xor a
         ld (hb_age), a
         ld a, c                         ; COUNTER the last + 1, or a break (two senders?)
@@ -863,66 +845,49 @@ rx_hb_counted:
         jp z, rx_pop
         ld (activate), a                ; the committed set takes effect at the next tick
         jp rx_pop
-rx_not_hb:
-        ; JOINT_STATE_1..3
-        ld de, -(ID_JOINT_STATE_BASE + 1)
-        add hl, de
-        ld a, h
-        or a
-        jr nz, rx_not_state
-        ld a, l
-        cp 3
-        jr nc, rx_not_state
-        ld a, c                         ; a joint state: DLC, CRC and a new TICK, or the
-        cp DLC_JOINT_STATE              ; last good state stays, and ages
-        jp nz, rx_js_bad
-        ld e, l                         ; E = n - 1
-        ld hl, js_raw
-        ld c, PORT_CAN_RX_DATA
-        ini                             ; the eight data bytes into js_raw
-        inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
-        push de
-        ld a, e
-        add a, ID_JOINT_STATE_BASE + 1
-        ld l, a
-        ld h, 0
-        ld bc, js_raw
-        call crc8_frame
-        xor 0FFh
-        ld hl, js_raw + OFS_JOINT_STATE_CRC
-        cp (hl)
-        pop de
-        jp nz, rx_js_bad
+rx_state:                               ; ---- JOINT_STATE_n, A = n - 1
+        ld b, a
+        ld a, c
+        cp DLC_JOINT_STATE
+        jr nz, rx_js_bad
+        ld hl, crc_ids                  ; the CRC register after the identifier
+        ld e, b
         ld d, 0
-        ld hl, js_tick
         add hl, de
-        ld a, (js_raw + OFS_JOINT_STATE_TICK)
+        ld a, (hl)
+        ld d, crc_table >> 8
+        ld c, PORT_CAN_RX_DATA
+        REPT 7                          ; data 0..6 from the ports through the CRC
+        in e, (c)
+        xor e
+        ld e, a
+        ld a, (de)
+        inc c
+        ENDM
+        xor 0FFh
+        in e, (c)
+        cp e
+        jr nz, rx_js_bad
+        ld a, b                         ; a new TICK (all in RAM's first page: no carry)
+        add a, js_tick & 0FFh
+        ld l, a
+        ld h, js_tick >> 8
+        in a, (PORT_CAN_RX_DATA + OFS_JOINT_STATE_TICK)
         cp (hl)
-        jp z, rx_js_bad                 ; the TICK it took last: not a new state
+        jr z, rx_js_bad                 ; the TICK it took last: not a new state
         ld (hl), a
-        ld hl, rx_age
-        add hl, de
+        ld a, b
+        add a, rx_age & 0FFh
+        ld l, a
         ld (hl), 0
-        ld hl, rx_pos
-        add hl, de
-        add hl, de
-        ld a, (js_raw + OFS_JOINT_STATE_POSITION)
+        ld a, b
+        add a, a
+        add a, rx_pos & 0FFh
+        ld l, a
+        in a, (PORT_CAN_RX_DATA + OFS_JOINT_STATE_POSITION)
         ld (hl), a
-        inc hl
-        ld a, (js_raw + OFS_JOINT_STATE_POSITION + 1)
+        inc l
+        in a, (PORT_CAN_RX_DATA + OFS_JOINT_STATE_POSITION + 1)
         ld (hl), a
         jp rx_pop
 rx_js_bad:
@@ -931,16 +896,43 @@ rx_js_bad:
         jp nz, rx_pop
         dec (hl)                        ; saturates at 255
         jp rx_pop
-rx_not_state:
-        ld a, h                         ; PARTIAL_1..3: id - (ID_JOINT_STATE_BASE + 1) in 4..6
-        or a
-        jr nz, rx_not_partial
-        ld a, l
-        sub ID_PARTIAL_BASE - ID_JOINT_STATE_BASE
-        cp 3
-        jp c, rx_partial
-rx_not_partial:
-        ld de, ID_JOINT_STATE_BASE + 1 - ID_CMD_BASE
+rx_partial:                             ; ---- PARTIAL_n, A = n - 1: the raw frame into slot
+        ld e, a                         ; n - 1 of rx_part (checked in the main line,
+        ld a, c                         ; part_check); the first of a tick only
+        cp DLC_PARTIAL
+        jp nz, rx_pop                   ; not a partial this firmware sent: ignored
+        ld d, 0
+        ld hl, part_bits
+        add hl, de
+        ld a, (hl)                      ; A = bit n - 1
+        ld hl, raw_mask
+        ld d, a
+        and (hl)
+        jp nz, rx_pop                   ; this tick's partial of axis n is already here
+        ld a, d
+        or (hl)
+        ld (hl), a
+        ld a, e
+        add a, a
+        add a, a
+        add a, a
+        ld l, a
+        ld h, 0
+        ld de, rx_part
+        add hl, de                      ; HL -> slot n - 1 (8 bytes)
+        ld c, PORT_CAN_RX_DATA
+        REPT 8                          ; (HL) = in (C), HL++: each data byte has its own port
+        ini
+        inc c
+        ENDM
+        jp rx_pop
+rx_high:                                ; ---- identifiers from 256: commands, PING
+        bit 7, c
+        jp nz, rx_pop                   ; remote frames are never taken
+        ld h, a
+        in a, (PORT_CAN_RX_IDL)
+        ld l, a
+        ld de, -ID_CMD_BASE
         add hl, de                      ; HL = id - ID_CMD_BASE
         ld a, h
         or a
@@ -978,93 +970,34 @@ rx_q_room:
         ld (hl), c
         inc hl
         ld c, PORT_CAN_RX_DATA
-        ini                             ; (HL) = in (C), HL++ (B counts down, unused);
-        inc c                           ; unrolled: each data byte has its own port
+        REPT 8                          ; (HL) = in (C), HL++: each data byte has its own port
         ini
         inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
+        ENDM
         ld a, (cq_tail)
         inc a
         and CQ_DEPTH - 1
         ld (cq_tail), a
         ld hl, cq_count
         inc (hl)
-        jp rx_pop
+        jr rx_pop
 rx_not_cmd:
         ld de, ID_CMD_BASE - ID_PING
         add hl, de                      ; HL = id - ID_PING
         ld a, h
         or l
-        jp nz, rx_pop
-        call take_ping
-        jp rx_pop
-rx_partial:                             ; A = n - 1, C = DLC: the raw frame into slot n - 1
-        ld e, a                         ; of rx_part (checked in the main line, part_check);
-        ld a, c                         ; the first of a tick only
-        cp DLC_PARTIAL
-        jp nz, rx_pop                   ; not a partial this firmware sent: ignored
-        ld b, e
-        inc b
-        ld a, 80h
-rx_pbit:
-        rlca
-        djnz rx_pbit                    ; A = bit n - 1
-        ld hl, raw_mask
-        ld d, a
-        and (hl)
-        jp nz, rx_pop                   ; this tick's partial of axis n is already here
-        ld a, d
-        or (hl)
-        ld (hl), a
-        ld a, e
-        add a, a
-        add a, a
-        add a, a
-        ld l, a
-        ld h, 0
-        ld de, rx_part
-        add hl, de                      ; HL -> slot n - 1 (8 bytes)
-        ld c, PORT_CAN_RX_DATA
-        ini                             ; (HL) = in (C), HL++ (B counts down, unused);
-        inc c                           ; unrolled: each data byte has its own port
-        ini
-        inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
-        inc c
-        ini
+        call z, take_ping
 rx_pop:
         ld a, CAN_CMD_RX_POP
         out (PORT_CAN_CMD), a
-        pop bc
-        dec b
-        jp nz, rx_next
-        push bc
-rx_done:
-        pop bc
-        pop hl
-        pop de
-        pop bc
-        pop af
+rx_exit:
+        exx
+        ex af, af'
         ei
         reti
+
+part_bits:                              ; bit n - 1 of a partial mask, n = 1..3
+        DB 1, 2, 4
 
 ; ---------------------------------------------------------------------------------------------
 ; cmd_step -- one step of command acceptance, in the main line between ticks: the frame at the

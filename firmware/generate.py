@@ -146,6 +146,7 @@ def render_tables(extra: dict[str, int] | None = None) -> str:
     table = crc8_table()
     for i in range(0, 256, 16):
         lines.append("        DB " + ", ".join(str(v) for v in table[i:i + 16]) + "\n")
+    lines.extend(_crc_id_lines())
     lines.extend(_mul_table_lines())
     lines.extend(_sin_interp_lines())
     lines.extend(_mulk_lines(extra or {}))
@@ -219,6 +220,29 @@ def _sin_interp_lines() -> list[str]:
         for f in range(4):
             lines.append("        DB " + ", ".join(str(table(f, d)) for d in range(16)) + "\n")
     return lines
+
+
+def crc8_register(data: bytes, table: list[int] | None = None) -> int:
+    """The CRC-8 SAE J1850 register (init FFh, not yet closed by the xorout) after ``data``."""
+    table = table or crc8_table()
+    reg = 0xFF
+    for b in data:
+        reg = table[reg ^ b]
+    return reg
+
+
+def crc_id_registers() -> list[int]:
+    """The CRC-8 register after each checked frame's identifier (id lo, id hi): JOINT_STATE_1..3,
+    then PARTIAL_1..3 -- the start of their E2E checks, so an axis skips those two bytes."""
+    fams = dbc.families()
+    return [crc8_register(bytes([m.frame_id & 0xFF, m.frame_id >> 8]))
+            for fam in ("JOINT_STATE", "PARTIAL") for _, m in sorted(fams[fam].items())]
+
+
+def _crc_id_lines() -> list[str]:
+    regs = crc_id_registers()
+    return ["; the CRC-8 register after the identifier of JOINT_STATE_1..3, PARTIAL_1..3\n",
+            "crc_ids:\n", "        DB " + ", ".join(str(v) for v in regs) + "\n"]
 
 
 def crc8_table(poly: int = 0x1D) -> list[int]:

@@ -131,12 +131,21 @@ def test_directives(tmp_path):
         ("back: ds 200\n  djnz back\n", 2, "DJNZ target out of reach"),
         ("  im 3\n", 1, "bad operands for IM"),
         ("  rst 0x39\n", 1, "bad operands for RST"),
-        ("  lx a, 1\n", 1, "unknown instruction or directive 'lx'"),
+        ("  lx a, 1\n", 1, "unknown instruction, directive or macro 'lx'"),
         ("  ld a, (hl\n", 1, "unbalanced parentheses"),
         ("x: nop\nx: nop\n", 2, "'x' is defined twice"),
         ("  org later\nlater:\n", 1, "ORG needs a value known in the first pass"),
         ("  ld a, 1 +\n", 1, "expression ends early"),
         ("  db 'abc\n", 1, "unterminated string"),
+        ("  REPT 2\n  nop\n", 1, "REPT without ENDM"),
+        ("  ENDM\n", 1, "ENDM without MACRO or REPT"),
+        ("m MACRO a\n  ld a, a\n  ENDM\n  m 1, 2\n", 4, "macro 'm' takes 1 argument(s), got 2"),
+        ("  REPT later\n  nop\n  ENDM\nlater EQU 2\n", 1, "REPT needs a count known where it"),
+        ("  REPT -1\n  nop\n  ENDM\n", 1, "REPT count -1 is outside 0..4096"),
+        ("m MACRO\n  ENDM\nm MACRO\n  ENDM\n", 3, "macro 'm' is defined twice"),
+        ("  MACRO\n  ENDM\n", 1, "MACRO needs a name"),
+        ("  LOCAL x\n", 1, "LOCAL outside a MACRO or REPT body"),
+        ("ld MACRO\n  ENDM\n", 1, "'ld' is an instruction or directive"),
     ],
 )
 def test_errors_name_file_and_line(source, line, message):
@@ -217,3 +226,51 @@ def test_pasmo_assembles_the_firmware_to_the_same_bytes(tmp_path):
             assert theirs.get(a) == v, f"{name}: byte at {a:#06x}"
         # pasmo fills the gaps between ORG blocks with zeros; it adds nothing else.
         assert all(v == 0 for a, v in theirs.items() if a not in b.image.memory)
+
+
+# -- macros and repeats ----------------------------------------------------------------------
+def test_rept_repeats_a_block_and_takes_an_equ_count():
+    assert asm("N EQU 3\n  REPT N\n  inc hl\n  ENDM\n  nop\n") == bytes([0x23] * 3 + [0x00])
+    assert asm("  REPT 2\n  REPT 2\n  nop\n  ENDR\n  inc a\n  ENDM\n") == \
+        bytes([0, 0, 0x3C, 0, 0, 0x3C])
+    assert asm("  REPT 0\n  nop\n  ENDM\n  halt\n") == bytes([0x76])
+
+
+def test_a_macro_substitutes_its_parameters_as_whole_words():
+    src = ("add16 MACRO rp, v\n  ld rp, v\n  add hl, rp\n  ENDM\n"
+           "  add16 de, 0x1234\n  add16 bc, rpv\nrpv EQU 7\n")
+    assert asm(src) == bytes([0x11, 0x34, 0x12, 0x19, 0x01, 0x07, 0x00, 0x09])
+
+
+def test_local_labels_are_new_at_each_expansion_and_the_use_can_carry_a_label():
+    src = ("wait MACRO\n  LOCAL again\nagain:\n  dec b\n  jr nz, again\n  ENDM\n"
+           "first: wait\n  wait\n  jr first\n")
+    img = Assembler().assemble_text(src)
+    assert img.binary(0) == bytes([0x05, 0x20, 0xFD, 0x05, 0x20, 0xFD, 0x18, 0xF8])
+    assert img.symbols["first"] == 0
+    locals_ = sorted(k for k in img.symbols if k.startswith("again."))
+    assert [img.symbols[k] for k in locals_] == [0, 3]
+
+
+def test_macros_nest_and_a_comment_keeps_its_words():
+    src = ("one MACRO r\n  inc r ; r counts up\n  ENDM\n"
+           "two MACRO r\n  one r\n  one r\n  ENDM\n  two c\n")
+    assert asm(src) == bytes([0x0C, 0x0C])
+    img = Assembler().assemble_text(src)
+    assert any("r counts up" in s.line.text for s in img.statements)
+
+
+def test_an_indented_label_with_a_colon_is_a_label():
+    assert asm("  ld b, 2\n  loop: djnz loop\n") == bytes([0x06, 0x02, 0x10, 0xFE])
+
+
+def test_an_error_inside_an_expansion_names_the_body_line_and_the_use():
+    src = "bad MACRO\n  ld q, 1\n  ENDM\n  nop\n  bad\n"
+    with pytest.raises(AsmError) as e:
+        Assembler().assemble_text(src, "m.asm")
+    assert e.value.messages[0].startswith("m.asm:2 (in the expansion at m.asm:5): ")
+
+
+def test_macros_nested_without_end_are_refused():
+    with pytest.raises(AsmError, match="nested deeper than 16"):
+        Assembler().assemble_text("r MACRO\n  r\n  ENDM\n  r\n")

@@ -186,6 +186,7 @@ def test_the_same_rom_gives_the_same_ticks_whether_its_rate_fits_or_not(at_25):
     assert not r["fits"]
     for wl in ("worst", "idle"):
         for a, b in zip(r["workloads"][wl], at_25["workloads"][wl], strict=True):
-            assert a["overruns"] > 0 and b["overruns"] == 0
+            # (an axis may overrun only in the warm-up: on its safe set then, it keeps up)
+            assert not a["fits"] and b["overruns"] == 0
             assert abs(a["busy_t"]["max"] - b["busy_t"]["max"]) <= 2000
             assert abs(a["busy_t"]["median"] - b["busy_t"]["median"]) <= 2000

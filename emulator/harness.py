@@ -33,7 +33,7 @@ def feed_tick(board: Board, edge_t: int, node: int, others: dict[int, int],
     for i, (other, count) in enumerate(sorted(others.items())):
         if other == node:
             continue
-        board.deliver(joint_state(other, count, 0, tick), at_t=edge_t + 400 + 250 * i)
+        board.deliver(joint_state(other, count, tick), at_t=edge_t + 400 + 250 * i)
 
 
 @dataclass
@@ -369,7 +369,11 @@ class BoardsOnBus:
                 if t < c[sender]:
                     c[sender] = t
             (n0, c0), (_, c1) = sorted(c.items(), key=lambda kv: kv[1])[:2]
-            self._supervisor_until(min(t_end, c1 if n0 == sup else c0))
+            # the supervisor sends what starts before every other party's earliest frame, and
+            # also at a tie with the earliest (nothing can start before it; left waiting, the
+            # tied frame held by a board would wait for it and it for the frame)
+            self._supervisor_until(min(t_end, c1 if n0 == sup else
+                                       c0 + 1 if c[sup] == c0 else c0))
             for n, b in boards:
                 target = min(t_end, (c1 if n == n0 else c0) + self._lookahead(b))
                 # a halted board with nothing due before the target can wait

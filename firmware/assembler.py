@@ -215,27 +215,15 @@ class Assembler:
         except OSError as e:
             where = at.where() if at else name
             raise AsmError([f"{where}: cannot read '{name}': {e.strerror}"]) from None
-        out: list[Statement] = []
-        for st in self._statements(text, name):
-            line = st.line
-            if st.op == "include":
-                if len(st.args) != 1 or not re.fullmatch(r"[\"'].*[\"']", st.args[0]):
-                    raise AsmError([f"{line.where()}: INCLUDE expects one quoted file name"])
-                inc = self._find(path.parent, st.args[0][1:-1])
-                if st.label:
-                    out.append(Statement(line, st.label, None, []))
-                out.extend(self._read(inc, (*stack, path.resolve()), line))
-                continue
-            out.append(st)
-            if st.op == "end":
-                break
-        return out
+        return self._statements(text, name, (path, *stack))
 
-    def _statements(self, text: str, name: str) -> list[Statement]:
+    def _statements(self, text: str, name: str,
+                    files: tuple[Path, ...] = ()) -> list[Statement]:
         """The statements of one source text (blank and comment-only lines dropped), its macros
-        and REPT blocks expanded."""
+        and REPT blocks expanded and its INCLUDEs read in place (``files``: the file the text
+        is, then the files that include it; none for a text without a file)."""
         lines = [Line(name, n, raw) for n, raw in enumerate(text.splitlines(), 1)]
-        return self._expand(lines, 0)
+        return self._expand(lines, 0, files)
 
     @staticmethod
     def _head(line: Line) -> tuple[str | None, str, str]:
@@ -267,7 +255,17 @@ class Assembler:
             j += 1
         raise AsmError([f"{lines[i].where()}: {self._head(lines[i])[1].upper()} without ENDM"])
 
-    def _expand(self, lines: list[Line], depth: int) -> list[Statement]:
+    def _include(self, st: Statement, files: tuple[Path, ...]) -> list[Statement]:
+        if not files:
+            raise AsmError([f"{st.line.where()}: INCLUDE needs a file, not text"])
+        if len(st.args) != 1 or not re.fullmatch(r"[\"'].*[\"']", st.args[0]):
+            raise AsmError([f"{st.line.where()}: INCLUDE expects one quoted file name"])
+        inc = self._find(files[0].parent, st.args[0][1:-1])
+        out = [Statement(st.line, st.label, None, [])] if st.label else []
+        return out + self._read(inc, tuple(f.resolve() for f in files), st.line)
+
+    def _expand(self, lines: list[Line], depth: int,
+                files: tuple[Path, ...] = ()) -> list[Statement]:
         out: list[Statement] = []
         i = 0
         while i < len(lines):
@@ -284,7 +282,7 @@ class Assembler:
                     if label:
                         out.append(Statement(line, label, None, []))
                     for _ in range(count):
-                        out.extend(self._instance(line, body, {}, depth))
+                        out.extend(self._instance(line, body, {}, depth, files))
                     continue
                 if word in _BLOCK_ENDS:
                     raise ExprError(f"{word.upper()} without MACRO or REPT")
@@ -299,7 +297,8 @@ class Assembler:
                     if label:
                         out.append(Statement(line, label, None, []))
                     out.extend(self._instance(line, list(mac.body),
-                                              dict(zip(mac.params, args, strict=True)), depth))
+                                              dict(zip(mac.params, args, strict=True)), depth,
+                                              files))
                     i += 1
                     continue
                 st = self._parse(line)
@@ -307,6 +306,9 @@ class Assembler:
                 raise AsmError([f"{line.where()}: {e}"]) from None
             i += 1
             if st is None:
+                continue
+            if st.op == "include":
+                out.extend(self._include(st, files))
                 continue
             out.append(st)
             if st.op == "equ":
@@ -349,8 +351,8 @@ class Assembler:
         with contextlib.suppress(Undefined, ExprError):
             self._early[st.label.lower()] = evaluate(st.args[0], self._early_value, 0)
 
-    def _instance(self, at: Line, body: list[Line], args: dict[str, str],
-                  depth: int) -> list[Statement]:
+    def _instance(self, at: Line, body: list[Line], args: dict[str, str], depth: int,
+                  files: tuple[Path, ...]) -> list[Statement]:
         """One expansion of ``body`` used at ``at``: parameters replaced, LOCAL labels renamed."""
         if depth >= _MAX_DEPTH:
             raise AsmError([f"{at.where()}: macros nested deeper than {_MAX_DEPTH}"])
@@ -372,7 +374,7 @@ class Assembler:
                               lambda m: subst.get(m.group(0).lower(), m.group(0)), code)
                 text = code + semi + comment
             lines.append(Line(b.file, b.number, text, at.where()))
-        return self._expand(lines, depth + 1)
+        return self._expand(lines, depth + 1, files)
 
     def _find(self, here: Path, name: str) -> Path:
         """An INCLUDE file: beside the including file first, then in the include dirs."""
@@ -466,12 +468,7 @@ class Assembler:
         return self.assemble(self._read(Path(path), (), None))
 
     def assemble_text(self, text: str, name: str = "<text>") -> Image:
-        stmts = []
-        for st in self._statements(text, name):
-            if st.op == "include":
-                raise AsmError([f"{st.line.where()}: INCLUDE needs a file, not text"])
-            stmts.append(st)
-        return self.assemble(stmts)
+        return self.assemble(self._statements(text, name))
 
     def assemble(self, stmts: list[Statement]) -> Image:
         symbols: dict[str, int] = dict(self.defines)

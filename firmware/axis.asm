@@ -11,6 +11,13 @@
 
         INCLUDE "impctl.inc"
 
+CRC_HL  MACRO                           ; one CRC-8 step: A = crc_table[A xor (HL)], HL + 1
+        xor (hl)                        ; (D = crc_table >> 8; clobbers E);  24 T
+        inc hl
+        ld e, a
+        ld a, (de)
+        ENDM
+
 FW_VERSION      EQU 2
 WAIT_LOOPS      EQU 30
 CMD_DEADLINE    EQU (CLOCK_HZ_K * 1000 / RATE_HZ - CMD_STEP_T) / 16 ; tick time after which
@@ -317,7 +324,6 @@ tick_hb_aged:
         or a
         sbc hl, de
         ld (in_dq), hl
-        ld (tx_buf + OFS_JOINT_STATE_VELOCITY), hl
         ; own position into its slot of rx_pos, age 0
         ld a, (node_id)
         dec a
@@ -341,17 +347,16 @@ tick_slot:
         inc (hl)
         ld a, (hl)
         ld (tx_buf + OFS_JOINT_STATE_TICK), a
-        ld a, (overruns)
-        ld (tx_buf + OFS_JOINT_STATE_FLAGS), a
-        xor a
-        ld (tx_buf + 6), a
-        ld a, (ci_js)                   ; E2E: CRC-8 over the identifier and bytes 0..6
-        ld hl, tx_buf
-        call crc8_7
+        ld a, (ci_js)                   ; E2E: CRC-8 over the identifier and the bytes before
+        ld hl, tx_buf                   ; the CRC
+        ld d, crc_table >> 8
+        REPT OFS_JOINT_STATE_CRC
+        CRC_HL
+        ENDM
         xor 0FFh
-        ld (tx_buf + OFS_JOINT_STATE_CRC), a
+        ld (hl), a                      ; OFS_JOINT_STATE_CRC
         ld hl, (id_js)
-        call can_send8                  ; DLC_JOINT_STATE
+        call can_send_js
         ; adopt a freshly committed parameter set (interrupts off: two pointer swaps), once the
         ; supervisor's HEARTBEAT said so: every axis has it then, and all adopt it at this tick
         di
@@ -654,7 +659,7 @@ send_partial:
         call crc8_partial
         ld (tx_buf + 7), a
         ld hl, (id_part)
-        jp can_send8                    ; DLC_PARTIAL
+        jp can_send_part
 
 ; ---------------------------------------------------------------------------------------------
 ; crc8_7 -- the CRC-8 SAE J1850 register continued over 7 data bytes (a frame's data 0..6).
@@ -666,10 +671,7 @@ send_partial:
 crc8_7:
         ld d, crc_table >> 8
         REPT 7
-        xor (hl)
-        inc hl
-        ld e, a
-        ld a, (de)
+        CRC_HL
         ENDM
         ret
 
@@ -759,7 +761,7 @@ st_age2:
         ld a, (safe)
         ld (tx_buf + OFS_AXIS_STATUS_SAFE), a
         ld hl, (id_stat)
-        jp can_send8                    ; DLC_AXIS_STATUS
+        jp can_send_stat
 
 ; ---------------------------------------------------------------------------------------------
 ; send_e2e -- queue AXIS_E2E_<node>: the last accepted SEQ and the rejection counters.
@@ -783,7 +785,7 @@ send_e2e:
 ; while the FIFO holds frames, so each frame has its own entry). It works in the alternate
 ; registers (the main line never uses them), so it saves nothing on the stack.
 ;   HEARTBEAT (data frame): hb_age = 0; COUNTER into the break window; HB_ACTIVATE -> activate
-;   JOINT_STATE_n (n = 1..3): DLC 8, CRC-8 (read straight from the controller's data ports)
+;   JOINT_STATE_n (n = 1..3): its DLC, CRC-8 (read straight from the controller's data ports)
 ;     and a TICK other than the last one taken: rx_pos[n] = POSITION, js_tick[n], rx_age[n] = 0;
 ;     else js_bad counts it and the last good state stays (and ages)
 ;   PARTIAL_n: the first of a tick, DLC 8, raw into slot n - 1 of rx_part (part_check checks it)
@@ -857,7 +859,7 @@ rx_state:                               ; ---- JOINT_STATE_n, A = n - 1
         ld a, (hl)
         ld d, crc_table >> 8
         ld c, PORT_CAN_RX_DATA
-        REPT 7                          ; data 0..6 from the ports through the CRC
+        REPT OFS_JOINT_STATE_CRC        ; the bytes before the CRC, from the ports through it
         in e, (c)
         xor e
         ld e, a
@@ -1750,6 +1752,9 @@ tc_jump:
         INCLUDE "math.asm"
         INCLUDE "node.asm"
         INCLUDE "can.asm"
+        CAN_SEND_FIXED can_send_js, DLC_JOINT_STATE
+        CAN_SEND_FIXED can_send_part, DLC_PARTIAL
+        CAN_SEND_FIXED can_send_stat, DLC_AXIS_STATUS
         INCLUDE "tables.inc"
 
 filters:                                ; acceptance ranges (lo, hi) of the CAN controller

@@ -1,8 +1,8 @@
 ; bringup.asm -- bring-up firmware for the impctl axis board.
 ;
 ; Boots, reads its node ID from the jumpers, and on every timer tick reads the encoder,
-; broadcasts JOINT_STATE_<node> (position, change since the last tick, tick counter, overrun
-; count), answers a PING addressed to it (or to every node) with PONG_<node>, kicks the
+; broadcasts JOINT_STATE_<node> (position and tick counter; its CRC byte is not filled in: no
+; axis listens to a bring-up board), answers a PING addressed to it (or to every node) with PONG_<node>, kicks the
 ; watchdog, writes PORT_TICK_DONE and idles in HALT. Interrupts: IM 2, vector table at
 ; VECTOR_PAGE * 256.
 
@@ -16,7 +16,6 @@ node_id         EQU RAM_START + 0       ; byte: jumper setting
 tick_flag       EQU RAM_START + 1       ; byte: set by isr_timer, cleared by the main loop
 tick_count      EQU RAM_START + 2       ; byte: ticks run (wraps)
 ping_pending    EQU RAM_START + 3       ; byte: a PING for us arrived
-last_pos        EQU RAM_START + 4       ; word: encoder count at the previous tick
 overruns        EQU RAM_START + 6       ; byte: timer ticks that found the previous one unstarted
 tx_dropped      EQU RAM_START + 7       ; byte: frames dropped because TX stayed busy
 tx_buf          EQU RAM_START + 8       ; 8 bytes: payload of the next frame
@@ -42,11 +41,6 @@ init_clear:
         in a, (PORT_NODE_ID)
         ld (node_id), a
         out (PORT_WDT), a
-        in a, (PORT_ENC_LO)
-        ld l, a
-        in a, (PORT_ENC_HI)
-        ld h, a
-        ld (last_pos), hl
         ld a, VECTOR_PAGE
         ld i, a
         im 2
@@ -85,18 +79,11 @@ tick:
         ld l, a
         in a, (PORT_ENC_HI)
         ld h, a
-        ld de, (last_pos)
-        ld (last_pos), hl
         ld (tx_buf + OFS_JOINT_STATE_POSITION), hl
-        or a
-        sbc hl, de
-        ld (tx_buf + OFS_JOINT_STATE_VELOCITY), hl
         ld hl, tick_count
         inc (hl)
         ld a, (hl)
         ld (tx_buf + OFS_JOINT_STATE_TICK), a
-        ld a, (overruns)
-        ld (tx_buf + OFS_JOINT_STATE_FLAGS), a
         ld hl, ID_JOINT_STATE_BASE
         call node_id_plus
         ld b, DLC_JOINT_STATE

@@ -5,29 +5,34 @@
 ; the frame waits for, and occupies, the bus.
 
 ; ---------------------------------------------------------------------------------------------
-; can_send8 -- can_send for a frame of DLC 8 (no entry point to compute).
+; CAN_SEND_FIXED name, dlc -- a routine `name`: can_send for frames of one DLC known when
+; assembling (the unrolled OUTIs entered at their place, no entry point to compute).
 ;   in: HL = identifier, data bytes at tx_buf;  out, clobbers: as can_send
-;   T-states: 194 when the buffer is free at once (RET included); +38 per busy poll
+;   T-states: 74 + 20 per data byte when the buffer is free at once (RET included); +38 per
+;   busy poll
 ; ---------------------------------------------------------------------------------------------
-can_send8:
+CAN_SEND_FIXED MACRO name, dlc
+        LOCAL poll, free
+name:
         ld c, 0                 ; poll budget: 256
-cs8_wait:
+poll:
         in a, (PORT_CAN_STATUS)
         and CAN_ST_TX_BUSY
-        jr z, cs8_free
+        jr z, free
         dec c
-        jr nz, cs8_wait
-        jr cs_drop
-cs8_free:
+        jr nz, poll
+        jp cs_drop
+free:
         ld a, h
         out (PORT_CAN_TX_IDH), a
         ld a, l
         out (PORT_CAN_TX_IDL), a
-        ld a, 8
+        ld a, dlc
         out (PORT_CAN_TX_DLC), a
         ld hl, tx_buf
         ld c, PORT_CAN_TX_DATA
-        jr cs_outs
+        jp cs_outs + 3 * (8 - dlc)
+        ENDM
 
 ; ---------------------------------------------------------------------------------------------
 ; can_send -- queue one frame from tx_buf.
@@ -76,22 +81,10 @@ cs_free:
         ld c, PORT_CAN_TX_DATA
         ret                     ; into cs_outs: B bytes, byte i to port PORT_CAN_TX_DATA + i
 cs_outs:
+        REPT 8
         outi
         inc c
-        outi
-        inc c
-        outi
-        inc c
-        outi
-        inc c
-        outi
-        inc c
-        outi
-        inc c
-        outi
-        inc c
-        outi
-        inc c
+        ENDM
         ld a, CAN_CMD_TX_SEND
         out (PORT_CAN_CMD), a
         or a                    ; CF clear: queued

@@ -22,6 +22,8 @@ from impctl.firmware.golden import ParamSet
 from impctl.protocol import dbc
 from impctl.protocol.codec import (
     ALIVE_MOD,
+    JS_DLC,
+    JS_TICK,
     Encoder,
     crc8,
     joint_state,
@@ -152,15 +154,16 @@ class Fuzzer:
         n = int(rng.choice([k for k in self.js_tick if k != self.node]))
         last = self.js_tick[n]
         tick = last if rng.random() < 0.2 else int(rng.integers(0, 256))
-        msg = joint_state(n, int(rng.integers(0, 65536)), int(rng.integers(-300, 301)), tick)
+        msg = joint_state(n, int(rng.integers(0, 65536)), tick)
         how = rng.random()
         if how < 0.25:
             data = bytearray(msg.data)
-            data[int(rng.integers(0, 8))] ^= 1 << int(rng.integers(0, 8))
+            data[int(rng.integers(0, JS_DLC))] ^= 1 << int(rng.integers(0, 8))
             msg.data = data
-        elif how < 0.35:
-            dlc = int(rng.integers(0, 8))
-            msg = can.Message(arbitration_id=msg.arbitration_id, data=bytes(msg.data)[:dlc],
+        elif how < 0.35:  # shorter, or longer with bytes after the CRC
+            dlc = int(rng.choice([k for k in range(9) if k != JS_DLC]))
+            data = (bytes(msg.data) + bytes(rng.integers(0, 256, 8).astype("uint8")))[:dlc]
+            msg = can.Message(arbitration_id=msg.arbitration_id, data=data,
                               is_extended_id=False)
         return msg
 
@@ -169,7 +172,7 @@ class Fuzzer:
         if n is None or msg.is_remote_frame:
             return
         if joint_state_taken(msg, self.js_tick[n]):
-            self.js_tick[n] = msg.data[4]
+            self.js_tick[n] = msg.data[JS_TICK]
             self.js_pos[n] = int.from_bytes(bytes(msg.data[:2]), "little")
         else:
             self.js_refused += 1

@@ -32,10 +32,10 @@ class FrameError(ValueError):
     """A received frame that is malformed or fails its E2E check."""
 
 
-def crc8(can_id: int, payload7: bytes) -> int:
-    """CRC-8 SAE J1850 over the identifier's two bytes and the payload (data 0..6; a PARTIAL's
-    also the in-use set's identity, :func:`set_crc`, as a ninth byte)."""
-    return Crc8SaeJ1850.calc(bytes([can_id & 0xFF, can_id >> 8]) + bytes(payload7))
+def crc8(can_id: int, payload: bytes) -> int:
+    """CRC-8 SAE J1850 over the identifier's two bytes and the payload (the data before the
+    CRC byte; a PARTIAL's also the in-use set's identity, :func:`set_crc`, as a ninth byte)."""
+    return Crc8SaeJ1850.calc(bytes([can_id & 0xFF, can_id >> 8]) + bytes(payload))
 
 
 def set_crc(params) -> int:
@@ -188,23 +188,28 @@ def check(msg: can.Message) -> dict[str, float]:
     return m.decode(data)
 
 
-def joint_state(node: int, position: int, velocity: int, tick: int,
-                flags: int = 0) -> can.Message:
-    """JOINT_STATE_<node> as an axis sends it: the counts, TICK (its alive counter), FLAGS,
-    a zero byte and the CRC-8 over the identifier and bytes 0..6."""
+_JS = dbc.families()["JOINT_STATE"][1]
+JS_DLC = _JS.length
+"""A JOINT_STATE's length: the count, TICK and the CRC (the DBC's layout, as the firmware's)."""
+JS_TICK = _JS.get_signal_by_name("TICK").start // 8
+"""The byte of its TICK."""
+
+
+def joint_state(node: int, position: int, tick: int) -> can.Message:
+    """JOINT_STATE_<node> as an axis sends it: the count, TICK (its alive counter) and the
+    CRC-8 over the identifier and those three bytes."""
     fid = dbc.families()["JOINT_STATE"][node].frame_id
-    body = ((position & 0xFFFF).to_bytes(2, "little") + (velocity & 0xFFFF).to_bytes(2, "little")
-            + bytes([tick & 0xFF, flags & 0xFF, 0]))
+    body = (position & 0xFFFF).to_bytes(2, "little") + bytes([tick & 0xFF])
     return can.Message(arbitration_id=fid, is_extended_id=False,
                        data=body + bytes([crc8(fid, body)]))
 
 
 def joint_state_taken(msg: can.Message, last_tick: int | None) -> bool:
-    """Does an axis take this JOINT_STATE (the golden model of the firmware's check): DLC 8,
+    """Does an axis take this JOINT_STATE (the golden model of the firmware's check): its DLC,
     its CRC-8, and a TICK other than the one it took last from that axis."""
     data = bytes(msg.data)
-    if msg.is_remote_frame or msg.dlc != 8 or len(data) != 8:
+    if msg.is_remote_frame or msg.dlc != JS_DLC or len(data) != JS_DLC:
         return False
-    if crc8(msg.arbitration_id, data[:7]) != data[7]:
+    if crc8(msg.arbitration_id, data[:-1]) != data[-1]:
         return False
-    return data[4] != last_tick
+    return data[JS_TICK] != last_tick

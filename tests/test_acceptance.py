@@ -164,3 +164,10 @@ def test_every_step_but_a_hill_records_fits_the_short_guard():
             commands_done(board, FW.image.symbols)
             if msg.arbitration_id not in hill_records:
                 assert prof.report()["cmd_step"]["max_t"] <= CMD_STEP_SHORT_T, msg
+
+
+def test_the_joint_state_interrupt_addresses_its_tables_within_one_page():
+    # isr_can_rx forms js_tick + n, rx_age + n and rx_pos + 2n in the low byte only
+    for name, size in (("js_tick", 3), ("rx_age", 3), ("rx_pos", 6)):
+        assert FW.symbol(name) >> 8 == (FW.symbol(name) + size - 1) >> 8 == \
+            FW.symbol("js_tick") >> 8, name

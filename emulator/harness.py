@@ -175,6 +175,7 @@ class AxisHarness:
         t = golden.TickTrace(
             s_th=self.s16("v_sth"), c_th=self.s16("v_cth"), s_ph=self.s16("v_sph"),
             c_ph=self.s16("v_cph"), cc=self.s16("v_cc"), cs=self.s16("v_cs"),
+            sc=self.s16("v_sc"), ss=self.s16("v_ss"),
             rc=self.s16("v_rc"),
             x=[self.s32("v_x", 4 * j) for j in range(3)],
             e=[self.s16("v_e", 2 * j) for j in range(3)],

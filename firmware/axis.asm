@@ -68,6 +68,8 @@ v_cs            EQU RAM_START + 0x4C
 v_rc            EQU RAM_START + 0x4E
 v_x             EQU RAM_START + 0x50    ; 3 x s32
 v_lim           EQU RAM_START + 0x5C    ; word: the error clamp in e's units, 8 elim
+v_sc            EQU RAM_START + 0x5E    ; sin(phi) cos(theta) (axis 2's column)
+v_ss            EQU RAM_START + 0x60    ; sin(phi) sin(theta)
 v_e             EQU RAM_START + 0x64    ; 3 x s16
 v_f32           EQU RAM_START + 0x6A    ; 3 x s32
 v_f             EQU RAM_START + 0x76    ; 3 x s16

@@ -49,7 +49,7 @@ def bound_lsb(axis: int, rate_hz: int = DEFAULT_RATE_HZ) -> float:
     lever = {1: R_MAX, 2: R_MAX, 3: 1.0}[axis]
     eps_lever = {1: eps_rc, 2: 0.0, 3: 0.0}[axis]
     eps_dir = {1: eps_s, 2: eps_cc, 3: eps_cc}[axis]
-    eps_p = 3 * eps_dir * F_MAX + math.sqrt(3) * eps_f + 2.0**-8 * (2 if axis == 2 else 1)
+    eps_p = 3 * eps_dir * F_MAX + math.sqrt(3) * eps_f + 2.0**-8
     eps_v = lever * 2.0**-13 + OMEGA_MAX * eps_lever + 2.0**-14
     eps_p += domain.B_MAX * eps_v + 2.0**-21  # damping force and its rounding
     eps_tau = lever * eps_p + F_MAX * math.sqrt(3) * eps_lever

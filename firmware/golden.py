@@ -92,6 +92,11 @@ def half_sum15(a: int, b: int) -> int:
     return sat16((a + b + 4) >> 3)
 
 
+def half_dif15(a: int, b: int) -> int:
+    """(a − b) / 2 of two Q1.17 values, rounded (half up) to Q1.15 and saturated."""
+    return sat16((a - b + 4) >> 3)
+
+
 # ---- constants the firmware is built with ----------------------------------------------------
 @dataclass(frozen=True)
 class AxisConstants:
@@ -192,6 +197,8 @@ class TickTrace:
     c_ph: int = 0
     cc: int = 0
     cs: int = 0
+    sc: int = 0
+    ss: int = 0
     rc: int = 0
     x: list[int] = field(default_factory=list)
     e: list[int] = field(default_factory=list)
@@ -286,7 +293,8 @@ def partial(axis: int, x: list[int], p: ParamSet, c: AxisConstants) -> tuple[int
 
 
 def geometry(inp: TickInputs, c: AxisConstants, t: TickTrace) -> int:
-    """sin/cos of both angles, cosφ·cosθ, cosφ·sinθ, r·cosφ and X = L(q) into ``t``; returns
+    """sin/cos of both angles, cosφ·cosθ, cosφ·sinθ, sinφ·cosθ, sinφ·sinθ, r·cosφ and X = L(q)
+    into ``t``; returns
     r (the extension count, saturated to 2 m)."""
     r = inp.rho & 0xFFFF
     if r > 32767:
@@ -299,6 +307,9 @@ def geometry(inp: TickInputs, c: AxisConstants, t: TickTrace) -> int:
     dif, tot = (th - ph) & 0xFFFF, (th + ph) & 0xFFFF
     t.cc = half_sum15(cos17(dif), cos17(tot))
     t.cs = half_sum15(sin17(tot), sin17(dif))
+    # and for axis 2's column, sinφ·cosθ and sinφ·sinθ from the same four
+    t.sc = half_dif15(sin17(tot), sin17(dif))
+    t.ss = half_dif15(cos17(dif), cos17(tot))
     t.rc = rnd16s(r * t.c_ph, 15)
     t.x = [r * t.cc, r * t.cs, c.h_q29 + r * t.s_ph]
     return r
@@ -341,8 +352,7 @@ def output(axis: int, inp: TickInputs, p: ParamSet, c: AxisConstants, t: TickTra
         omega = rnd16s(inp.dq * c.cw_q, 8)
         v = rnd16s(t.rc * omega, 13)
     elif axis == 2:
-        hz = rnd16s(sat32(t.c_th * f[0] + t.s_th * f[1]), 15)
-        p32 = sat32(t.c_ph * f[2] - t.s_ph * hz)
+        p32 = sat32(t.c_ph * f[2] - sat32(t.sc * f[0] + t.ss * f[1]))
         omega = rnd16s(inp.dq * c.cw_q, 8)
         v = rnd16s(r * omega, 13)
     else:

@@ -83,16 +83,18 @@ law_x_pr:                               ; cc, cs by the product-to-sum identitie
         ld (v_t32+2), a
         ld hl, (v_d+2)
         call cos17
-        call half_sum15
+        call half_pair
         ld (v_cc), hl
+        ld (v_ss), de                   ; axis 2: sin phi sin theta = (cos(th-ph) - cos(th+ph)) / 2
         ld hl, (v_d+2)
         call sin17
         ld (v_t32), hl
         ld (v_t32+2), a
         ld hl, (v_d)
         call sin17
-        call half_sum15
+        call half_pair
         ld (v_cs), hl
+        ld (v_sc), de                   ; axis 2: sin phi cos theta = (sin(th+ph) - sin(th-ph)) / 2
         ; X = (r cc, r cs, h + r sin phi), Q3.29
         ld hl, (v_r)
         ld de, (v_cc)
@@ -409,21 +411,17 @@ law_out:
         ld bc, v_t32
         call sub32m
         jp out_d
-out2:                                   ; ---- axis 2: p32 = c_ph F_z - s_ph hz ----
-        ld hl, (v_cth)                  ; hz = rnd15(c_th F_x + s_th F_y)
-        ld de, (v_f)
+out2:                                   ; ---- axis 2: p32 = c_ph F_z - (sc F_x + ss F_y) ----
+        ld hl, (v_sc)                   ; sc = sin phi cos theta, ss = sin phi sin theta
+        ld de, (v_f)                    ; (law_x: the identities, no product of products)
         call mul16s
         ld (v_t32), hl
         ld (v_t32+2), de
-        ld hl, (v_sth)
+        ld hl, (v_ss)
         ld de, (v_f+2)
         call mul16s
         ld bc, v_t32
         call add32m
-        call rnd15
-        ex de, hl
-        ld hl, (v_sph)
-        call mul16s
         ld (v_t32), hl
         ld (v_t32+2), de
         ld hl, (v_cph)
@@ -706,6 +704,33 @@ add32_v:
         ret
 
 ; ---------------------------------------------------------------------------------------------
+; half_pair -- HL = half_sum15 of (the 24-bit value at v_t32, A:HL); on axis 2 also
+;   DE = half_dif15 of them (golden.half_dif15: v_t32 - A:HL), the two sin phi products of its
+;   column; elsewhere DE is left undefined.
+;   clobbers: AF, BC, DE;  T-states: about 170 (axis 2: about 330)
+; ---------------------------------------------------------------------------------------------
+half_pair:
+        ld c, a
+        ld a, (axis_no)
+        cp 2
+        ld a, c
+        jr nz, half_sum15               ; only the sum
+        push hl
+        call half_sum15                 ; (keeps C)
+        ex (sp), hl                     ; the sum kept, HL = the second value's low word
+        ld b, c
+        ex de, hl
+        ld hl, (v_t32)
+        or a
+        sbc hl, de
+        ld a, (v_t32+2)
+        sbc a, b                        ; A:HL = the difference (|diff| <= 2^18)
+        call hs_round
+        ex de, hl
+        pop hl
+        ret
+
+; ---------------------------------------------------------------------------------------------
 ; half_sum15 -- HL = (A:HL + the 24-bit value at v_t32 + 4) >> 3: the mean of two Q1.17
 ;   values, rounded half up to Q1.15 (golden.half_sum15). The table tops out at 32767, so
 ;   |each| <= 131068 and the result always fits s16 (golden's saturation never acts).
@@ -717,6 +742,7 @@ half_sum15:
         add hl, de
         ld a, (v_t32+2)
         adc a, b                        ; A:HL = the sum (|sum| <= 2^18)
+hs_round:                               ; HL = (A:HL + 4) >> 3
         ld de, 4
         add hl, de
         adc a, 0                        ; + 2^2

@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TextIO
@@ -230,12 +230,13 @@ E2E_SIGNALS = {"dlc": "REJ_DLC", "crc": "REJ_CRC", "alive": "REJ_ALIVE", "seq": 
 """The rejection counters of AXIS_E2E, by reason (``firmware.acceptance.REASONS``)."""
 
 
-def e2e_reports(bus: can.BusABC, timeout_s: float = 1.0, want: int = 3,
+def e2e_reports(bus: can.BusABC, timeout_s: float = 1.0, want: Collection[int] = dbc.AXES,
                 ping_every_s: float = 0.3) -> dict[int, dict[str, int]]:
     """PING every axis (again every ``ping_every_s``) and collect, per axis that answers
     within ``timeout_s``, its AXIS_E2E and PONG: SEQ of the last accepted COMMIT, the
     rejection counters by reason (saturating at 255) and the SET_CRC of the last set it
-    committed: ``{"last_seq": …, "dlc": …, …, "limit": …, "set_crc": …}``."""
+    committed: ``{"last_seq": …, "dlc": …, …, "limit": …, "set_crc": …}``. It returns once
+    every axis in ``want`` has answered (the others' answers that came meanwhile too)."""
     db = dbc.database()
     fam = dbc.families()
     e2e = {m.frame_id: n for n, m in fam["AXIS_E2E"].items()}
@@ -246,7 +247,7 @@ def e2e_reports(bus: can.BusABC, timeout_s: float = 1.0, want: int = 3,
     drain(bus)
     t_end = time.monotonic() + timeout_s
     next_ping = 0.0
-    while sum(1 for n in got if n in crcs) < want and time.monotonic() < t_end:
+    while not all(n in got and n in crcs for n in want) and time.monotonic() < t_end:
         if time.monotonic() >= next_ping:
             bus.send(can.Message(arbitration_id=ping.frame_id, data=ping.encode({"TARGET": 0}),
                                  is_extended_id=False))
@@ -332,7 +333,8 @@ def send_confirmed(bus: can.BusABC, cmd: ImpedanceCommand, seq: int | None = Non
     t_end = time.monotonic() + timeout_s
     now: dict[int, dict[str, int]] = {}
     while len(replies) < 3 and time.monotonic() < t_end:
-        now.update(e2e_reports(bus, timeout_s=0.25, want=3 - len(replies)))
+        now.update(e2e_reports(bus, timeout_s=0.25,
+                               want=[n for n in dbc.AXES if n not in replies]))
         for n, r in now.items():
             if n in replies or n not in before:
                 continue

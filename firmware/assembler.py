@@ -329,6 +329,10 @@ class Assembler:
         for p in params:
             if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", p):
                 raise ExprError(f"macro parameter '{p}' is not a name")
+            if p.lower() in _MNEMONICS or p.lower() in _REGS or p.lower() in _CONDS or \
+                    p.lower() in _DIRECTIVES:
+                # it would replace the instruction or register of that name in the body
+                raise ExprError(f"macro parameter '{p}' is an instruction or register name")
         self.macros[key] = Macro(name, params, tuple(body))
 
     def _early_value(self, name: str) -> int:

@@ -1,6 +1,148 @@
 ; hill.asm -- the force of one obstacle hill (Hogan's potential hill with finite support),
 ; golden model: impctl.firmware.golden.obstacle_force.
 
+; The repeated steps of `obstacle`, once each (inlined for speed: a CALL would cost 27 T).
+
+; ABS_HL -- HL = |HL|.  clobbers: AF
+ABS_HL  MACRO
+        LOCAL pos
+        bit 7, h
+        jr z, pos
+        xor a
+        sub l
+        ld l, a
+        sbc a, a
+        sub h
+        ld h, a
+pos:
+        ENDM
+
+; SQ_HL -- the three table squares of HL = 256 h + l >= 0 (sq16 inline): BC = h h, DE = l l,
+;   HL = 2 h l (from (h - l)^2).  clobbers: AF
+SQ_HL   MACRO
+        LOCAL pos
+        ld a, h
+        sub l
+        jr nc, pos
+        neg
+pos:    ld b, h
+        ld c, l
+        ld l, a
+        ld h, MQ_S0
+        ld e, (hl)
+        inc h
+        ld d, (hl)              ; DE = (h - l)^2
+        ld l, b
+        ld b, (hl)
+        dec h
+        ld a, (hl)
+        ld l, c
+        ld c, a                 ; BC = h h
+        ld a, (hl)
+        inc h
+        ld h, (hl)
+        ld l, a                 ; HL = l l
+        push hl
+        add hl, bc
+        or a
+        sbc hl, de              ; HL = 2 h l
+        pop de                  ; DE = l l
+        ENDM
+
+; SQ_SUM -- after SQ_HL: DE:HL = 65536 BC + 256 HL + DE, the square.  clobbers: AF
+SQ_SUM  MACRO
+        ld a, d
+        add a, l
+        ld d, a                 ; byte 1
+        ld a, c
+        adc a, h
+        ld h, d
+        ld l, e                 ; HL = bytes 1, 0
+        ld e, a                 ; byte 2
+        ld a, b
+        adc a, 0
+        ld d, a                 ; byte 3
+        ENDM
+
+; HILL_D j, rim, done -- v_d + 2 j = HL = d_j = rnd13(X_j - (c_j << 15)), 2^-16 m (IY -> the
+;   record); to `rim` (HILL_RIM, which comes back to `done` or leaves the hill) when
+;   |X_j - c_j| >= 0.5 m or lies within 2^-4 m of +0.5 m.  clobbers: AF, BC
+HILL_D  MACRO j, rim, done
+        LOCAL cpos
+        ld c, (iy+2*j)
+        ld b, (iy+2*j+1)        ; BC = c_j
+        sra b
+        rr c                    ; BC = c_j >> 1: bytes 2, 3 of c_j << 15; CF = its bit 15
+        ld hl, (v_x+4*j+2)
+        ld a, (v_x+4*j+1)
+        jr nc, cpos
+        sub 80h
+cpos:   sbc hl, bc              ; H:L:A = bytes 3..1 of X_j - (c_j << 15)
+        ld c, a
+        ld a, h
+        add a, 10h
+        cp 1Fh
+        jp nc, rim              ; |X_j - c_j| >= 0.5 m, or within 2^-4 m of +0.5 m
+        ld a, c
+        REPT 3
+        add a, a
+        adc hl, hl
+        ENDM                    ; HL = bits 28..13
+        add a, a                ; CF = bit 12: round half up (no overflow below 0F000000h)
+        jr nc, done
+        inc hl
+done:   ld (v_d+2*j), hl
+        ENDM
+
+; HILL_RIM rim, done -- HILL_D's rare case: outside, or d32 in [0F000000h, 10000000h)
+;   (bytes 3..1 = 0Fxxxxh), rounded and saturated to 32767
+HILL_RIM MACRO rim, done
+rim:    ret nz                  ; outside (A >= 20h)
+        ld a, c
+        ld c, 0
+        REPT 3
+        add a, a
+        adc hl, hl
+        ENDM
+        add a, a
+        ld b, c
+        adc hl, bc
+        jp po, done
+        dec hl                  ; 2^15 -> 32767
+        jp done
+        ENDM
+
+; HILL_F j, l_sat, l_add, l_over, l_next -- v_f32 + 4 j = sat32(v_f32 + 4 j + sat32((s d_j) << 3)),
+;   with the operands of s d_j in HL, DE (the rare saturations out of line: HILL_F_SLOW)
+HILL_F  MACRO j, l_sat, l_add, l_over, l_next
+        call mul16s             ; s d_j (2^-19 N), |.| <= 2^30
+        ld a, d
+        add a, 10h
+        and 0E0h
+        jp nz, l_sat             ; << 3 does not fit 32 bits
+        REPT 3
+        add hl, hl
+        rl e
+        rl d
+        ENDM
+l_add:  ld bc, (v_f32+4*j)
+        add hl, bc
+        ld (v_f32+4*j), hl
+        ld hl, (v_f32+4*j+2)
+        adc hl, de
+        ld (v_f32+4*j+2), hl
+        jp pe, l_over            ; the sum overflowed
+l_next:
+        ENDM
+
+HILL_F_SLOW MACRO j, l_sat, l_add, l_over, l_next
+l_sat:  call ob_fsat
+        jp l_add
+l_over: ld iy, v_f32+4*j
+        call ob_fover
+        jp l_next
+        ENDM
+
 ; ---------------------------------------------------------------------------------------------
 ; obstacle -- add one hill's force  s d,  s = gain (1 - |d|^2 iota)^2,  to v_f32, d = X - c.
 ;   The hill's scalar s (2^-3 N/m) is formed once, so the force costs one multiply per axis.
@@ -26,174 +168,18 @@
 obstacle:
         push hl
         pop iy                  ; IY -> the hill record (mul16s keeps it)
-        ld c, (iy+0)
-        ld b, (iy+1)         ; BC = c_0
-        sra b
-        rr c                    ; BC = c_0 >> 1: bytes 2, 3 of c_0 << 15; CF = its bit 15
-        ld hl, (v_x+2)
-        ld a, (v_x+1)
-        jr nc, ob_d0a
-        sub 80h
-ob_d0a: sbc hl, bc              ; H:L:A = bytes 3..1 of X_0 - (c_0 << 15)
-        ld c, a
-        ld a, h
-        add a, 10h
-        cp 1Fh
-        jp nc, ob_d0r          ; |X_0 - c_0| >= 0.5 m, or within 2^-4 m of +0.5 m
-        ld a, c
-        add a, a
-        adc hl, hl
-        add a, a
-        adc hl, hl
-        add a, a
-        adc hl, hl              ; HL = bits 28..13
-        add a, a                ; CF = bit 12: round half up (no overflow below 0F000000h)
-        jr nc, ob_d0b
-        inc hl
-ob_d0b: ld (v_d+0), hl
-        ld c, (iy+2)
-        ld b, (iy+3)         ; BC = c_1
-        sra b
-        rr c                    ; BC = c_1 >> 1: bytes 2, 3 of c_1 << 15; CF = its bit 15
-        ld hl, (v_x+6)
-        ld a, (v_x+5)
-        jr nc, ob_d1a
-        sub 80h
-ob_d1a: sbc hl, bc              ; H:L:A = bytes 3..1 of X_1 - (c_1 << 15)
-        ld c, a
-        ld a, h
-        add a, 10h
-        cp 1Fh
-        jp nc, ob_d1r          ; |X_1 - c_1| >= 0.5 m, or within 2^-4 m of +0.5 m
-        ld a, c
-        add a, a
-        adc hl, hl
-        add a, a
-        adc hl, hl
-        add a, a
-        adc hl, hl              ; HL = bits 28..13
-        add a, a                ; CF = bit 12: round half up (no overflow below 0F000000h)
-        jr nc, ob_d1b
-        inc hl
-ob_d1b: ld (v_d+2), hl
-        ld c, (iy+4)
-        ld b, (iy+5)         ; BC = c_2
-        sra b
-        rr c                    ; BC = c_2 >> 1: bytes 2, 3 of c_2 << 15; CF = its bit 15
-        ld hl, (v_x+10)
-        ld a, (v_x+9)
-        jr nc, ob_d2a
-        sub 80h
-ob_d2a: sbc hl, bc              ; H:L:A = bytes 3..1 of X_2 - (c_2 << 15)
-        ld c, a
-        ld a, h
-        add a, 10h
-        cp 1Fh
-        jp nc, ob_d2r          ; |X_2 - c_2| >= 0.5 m, or within 2^-4 m of +0.5 m
-        ld a, c
-        add a, a
-        adc hl, hl
-        add a, a
-        adc hl, hl
-        add a, a
-        adc hl, hl              ; HL = bits 28..13
-        add a, a                ; CF = bit 12: round half up (no overflow below 0F000000h)
-        jr nc, ob_d2b
-        inc hl
-ob_d2b: ld (v_d+4), hl          ; HL = d_2, squared first (the order of the sum is free)
-        bit 7, h                ; ---- d_2^2 (sq16 inline): |d| = 256 h + l,
-        jr z, ob_q0p           ; d^2 = 65536 h h + 256 (h h + l l - (h - l)^2) + l l
-        xor a
-        sub l
-        ld l, a
-        sbc a, a
-        sub h
-        ld h, a
-ob_q0p: ld a, h
-        sub l
-        jr nc, ob_q0d
-        neg
-ob_q0d: ld b, h
-        ld c, l
-        ld l, a
-        ld h, MQ_S0
-        ld e, (hl)
-        inc h
-        ld d, (hl)              ; DE = (h - l)^2
-        ld l, b
-        ld b, (hl)
-        dec h
-        ld a, (hl)
-        ld l, c
-        ld c, a                 ; BC = h h
-        ld a, (hl)
-        inc h
-        ld h, (hl)
-        ld l, a                 ; HL = l l
-        push hl
-        add hl, bc
-        or a
-        sbc hl, de              ; HL = 2 h l
-        pop de                  ; DE = l l
-        ld a, d
-        add a, l
-        ld d, a                 ; byte 1
-        ld a, c
-        adc a, h
-        ld h, d
-        ld l, e                 ; HL = bytes 1, 0
-        ld e, a                 ; byte 2
-        ld a, b
-        adc a, 0
-        ld d, a                 ; DE:HL = d_2^2 (<= 2^30)
+        HILL_D 0, ob_d0r, ob_d0b
+        HILL_D 1, ob_d1r, ob_d1b
+        HILL_D 2, ob_d2r, ob_d2b            ; HL = d_2, squared first (the order of the sum is free)
+        ABS_HL                  ; ---- d_2^2 (sq16 inline), |d| = 256 h + l:
+        SQ_HL                   ; d^2 = 65536 h h + 256 (h h + l l - (h - l)^2) + l l
+        SQ_SUM                  ; DE:HL = d_2^2 (<= 2^30)
         push de
         push hl                 ; the running sum d2 on the stack
         ld hl, (v_d+0)
-        bit 7, h                ; ---- d_0^2 (sq16 inline): |d| = 256 h + l,
-        jr z, ob_q1p           ; d^2 = 65536 h h + 256 (h h + l l - (h - l)^2) + l l
-        xor a
-        sub l
-        ld l, a
-        sbc a, a
-        sub h
-        ld h, a
-ob_q1p: ld a, h
-        sub l
-        jr nc, ob_q1d
-        neg
-ob_q1d: ld b, h
-        ld c, l
-        ld l, a
-        ld h, MQ_S0
-        ld e, (hl)
-        inc h
-        ld d, (hl)              ; DE = (h - l)^2
-        ld l, b
-        ld b, (hl)
-        dec h
-        ld a, (hl)
-        ld l, c
-        ld c, a                 ; BC = h h
-        ld a, (hl)
-        inc h
-        ld h, (hl)
-        ld l, a                 ; HL = l l
-        push hl
-        add hl, bc
-        or a
-        sbc hl, de              ; HL = 2 h l
-        pop de                  ; DE = l l
-        ld a, d
-        add a, l
-        ld d, a                 ; byte 1
-        ld a, c
-        adc a, h
-        ld h, d
-        ld l, e                 ; HL = bytes 1, 0
-        ld e, a                 ; byte 2
-        ld a, b
-        adc a, 0
-        ld d, a                 ; DE:HL = d_0^2 (<= 2^30)
+        ABS_HL                  ; ---- d_0^2 (sq16 inline), |d| = 256 h + l:
+        SQ_HL                   ; d^2 = 65536 h h + 256 (h h + l l - (h - l)^2) + l l
+        SQ_SUM                  ; DE:HL = d_0^2 (<= 2^30)
         pop bc
         add hl, bc
         ex de, hl
@@ -202,51 +188,9 @@ ob_q1d: ld b, h
         push hl
         push de
         ld hl, (v_d+2)
-        bit 7, h                ; ---- d_1^2 (sq16 inline): |d| = 256 h + l,
-        jr z, ob_q2p           ; d^2 = 65536 h h + 256 (h h + l l - (h - l)^2) + l l
-        xor a
-        sub l
-        ld l, a
-        sbc a, a
-        sub h
-        ld h, a
-ob_q2p: ld a, h
-        sub l
-        jr nc, ob_q2d
-        neg
-ob_q2d: ld b, h
-        ld c, l
-        ld l, a
-        ld h, MQ_S0
-        ld e, (hl)
-        inc h
-        ld d, (hl)              ; DE = (h - l)^2
-        ld l, b
-        ld b, (hl)
-        dec h
-        ld a, (hl)
-        ld l, c
-        ld c, a                 ; BC = h h
-        ld a, (hl)
-        inc h
-        ld h, (hl)
-        ld l, a                 ; HL = l l
-        push hl
-        add hl, bc
-        or a
-        sbc hl, de              ; HL = 2 h l
-        pop de                  ; DE = l l
-        ld a, d
-        add a, l
-        ld d, a                 ; byte 1
-        ld a, c
-        adc a, h
-        ld h, d
-        ld l, e                 ; HL = bytes 1, 0
-        ld e, a                 ; byte 2
-        ld a, b
-        adc a, 0
-        ld d, a                 ; DE:HL = d_1^2 (<= 2^30)
+        ABS_HL                  ; ---- d_1^2 (sq16 inline), |d| = 256 h + l:
+        SQ_HL                   ; d^2 = 65536 h h + 256 (h h + l l - (h - l)^2) + l l
+        SQ_SUM                  ; DE:HL = d_1^2 (<= 2^30)
         pop bc
         add hl, bc
         ex de, hl
@@ -320,32 +264,8 @@ ob_u:
         sbc hl, de              ; om = 32767 - u
         ret z
         ret m                   ; u >= 32767: outside
-        ld a, h                 ; ---- om^2 (sq16 inline, om > 0): om = 256 h + l,
-        sub l                   ; om^2 = 65536 h h + 256 (h h + l l - (h - l)^2) + l l
-        jr nc, ob_wd
-        neg
-ob_wd:  ld b, h
-        ld c, l
-        ld l, a
-        ld h, MQ_S0
-        ld e, (hl)
-        inc h
-        ld d, (hl)              ; DE = (h - l)^2
-        ld l, b
-        ld b, (hl)
-        dec h
-        ld a, (hl)
-        ld l, c
-        ld c, a                 ; BC = h h
-        ld a, (hl)
-        inc h
-        ld h, (hl)
-        ld l, a                 ; HL = l l
-        push hl
-        add hl, bc
-        or a
-        sbc hl, de              ; HL = 2 h l
-        pop de                  ; DE = l l
+        SQ_HL                   ; ---- om^2 (sq16 inline, om > 0): om = 256 h + l,
+                                ; om^2 = 65536 h h + 256 (h h + l l - (h - l)^2) + l l
         ld a, d
         add a, l
         ld l, a                 ; L = byte 1 of om^2 (< 2^30; byte 0 is below the rounding)
@@ -383,92 +303,17 @@ ob_s1:  ld b, a
         rl d
 ob_s2:  ld (v_w), de
         ld hl, (v_d+0)
-        call mul16s             ; s d_0 (2^-19 N), |.| <= 2^30
-        ld a, d
-        add a, 10h
-        and 0E0h
-        jp nz, ob_f0s          ; << 3 does not fit 32 bits
-        add hl, hl
-        rl e
-        rl d
-        add hl, hl
-        rl e
-        rl d
-        add hl, hl
-        rl e
-        rl d
-ob_f0a: ld bc, (v_f32+0)
-        add hl, bc
-        ld (v_f32+0), hl
-        ld hl, (v_f32+2)
-        adc hl, de
-        ld (v_f32+2), hl
-        jp pe, ob_f0o         ; the sum overflowed
-ob_f0n:
+        HILL_F 0, ob_f0s, ob_f0a, ob_f0o, ob_f0n
         ld hl, (v_w)
         ld de, (v_d+2)
-        call mul16s             ; s d_1 (2^-19 N), |.| <= 2^30
-        ld a, d
-        add a, 10h
-        and 0E0h
-        jp nz, ob_f1s          ; << 3 does not fit 32 bits
-        add hl, hl
-        rl e
-        rl d
-        add hl, hl
-        rl e
-        rl d
-        add hl, hl
-        rl e
-        rl d
-ob_f1a: ld bc, (v_f32+4)
-        add hl, bc
-        ld (v_f32+4), hl
-        ld hl, (v_f32+6)
-        adc hl, de
-        ld (v_f32+6), hl
-        jp pe, ob_f1o         ; the sum overflowed
-ob_f1n:
+        HILL_F 1, ob_f1s, ob_f1a, ob_f1o, ob_f1n
         ld hl, (v_w)
         ld de, (v_d+4)
-        call mul16s             ; s d_2 (2^-19 N), |.| <= 2^30
-        ld a, d
-        add a, 10h
-        and 0E0h
-        jp nz, ob_f2s          ; << 3 does not fit 32 bits
-        add hl, hl
-        rl e
-        rl d
-        add hl, hl
-        rl e
-        rl d
-        add hl, hl
-        rl e
-        rl d
-ob_f2a: ld bc, (v_f32+8)
-        add hl, bc
-        ld (v_f32+8), hl
-        ld hl, (v_f32+10)
-        adc hl, de
-        ld (v_f32+10), hl
-        jp pe, ob_f2o         ; the sum overflowed
-ob_f2n:
+        HILL_F 2, ob_f2s, ob_f2a, ob_f2o, ob_f2n
         ret
-ob_f0s: call ob_fsat
-        jp ob_f0a
-ob_f0o: ld iy, v_f32+0
-        call ob_fover
-        jp ob_f0n
-ob_f1s: call ob_fsat
-        jp ob_f1a
-ob_f1o: ld iy, v_f32+4
-        call ob_fover
-        jp ob_f1n
-ob_f2s: call ob_fsat
-        jp ob_f2a
-ob_f2o: ld iy, v_f32+8
-        call ob_fover
-        jp ob_f2n
+        HILL_F_SLOW 0, ob_f0s, ob_f0a, ob_f0o, ob_f0n
+        HILL_F_SLOW 1, ob_f1s, ob_f1a, ob_f1o, ob_f1n
+        HILL_F_SLOW 2, ob_f2s, ob_f2a, ob_f2o, ob_f2n
 ob_ssat:
         bit 7, d
         ld de, 7FFFh
@@ -498,48 +343,6 @@ ob_fmax:
         ld (iy+1), 0FFh
         ld (iy+0), 0FFh
         ret
-ob_d0r: ret nz                  ; outside (A >= 20h)
-        ld a, c                 ; bytes 3..1 = 0Fxxxxh: d32 in [0F000000h, 10000000h)
-        ld c, 0
-        add a, a
-        adc hl, hl
-        add a, a
-        adc hl, hl
-        add a, a
-        adc hl, hl
-        add a, a
-        ld b, c
-        adc hl, bc
-        jp po, ob_d0b
-        dec hl                  ; 2^15 -> 32767
-        jp ob_d0b
-ob_d1r: ret nz                  ; outside (A >= 20h)
-        ld a, c                 ; bytes 3..1 = 0Fxxxxh: d32 in [0F000000h, 10000000h)
-        ld c, 0
-        add a, a
-        adc hl, hl
-        add a, a
-        adc hl, hl
-        add a, a
-        adc hl, hl
-        add a, a
-        ld b, c
-        adc hl, bc
-        jp po, ob_d1b
-        dec hl                  ; 2^15 -> 32767
-        jp ob_d1b
-ob_d2r: ret nz                  ; outside (A >= 20h)
-        ld a, c                 ; bytes 3..1 = 0Fxxxxh: d32 in [0F000000h, 10000000h)
-        ld c, 0
-        add a, a
-        adc hl, hl
-        add a, a
-        adc hl, hl
-        add a, a
-        adc hl, hl
-        add a, a
-        ld b, c
-        adc hl, bc
-        jp po, ob_d2b
-        dec hl                  ; 2^15 -> 32767
-        jp ob_d2b
+        HILL_RIM ob_d0r, ob_d0b
+        HILL_RIM ob_d1r, ob_d1b
+        HILL_RIM ob_d2r, ob_d2b

@@ -118,6 +118,49 @@ law_x_pr:                               ; cc, cs by the product-to-sum identitie
         ld (v_x+10), hl
         ret
 
+; The stiffness share's repeated steps (law_part), inlined.
+
+; STIFF_A row, ka, kb -- v_a + row = sat16(k_ii - k_a - k_b): K's modified diagonal, entry row/2
+STIFF_A MACRO row, ka, kb
+        ld l, (ix+P_KD+row)
+        ld h, (ix+P_KD+row+1)
+        ld e, (ix+P_KO+ka)
+        ld d, (ix+P_KO+ka+1)
+        call sub_sat16
+        ld e, (ix+P_KO+kb)
+        ld d, (ix+P_KO+kb+1)
+        call sub_sat16
+        ld (v_a+row), hl
+        ENDM
+
+; STIFF_T e1, e2, ko, t -- v_t3 + t = k_ij (e_i + e_j), the off-diagonal entry at P_KO + ko
+STIFF_T MACRO e1, e2, ko, t
+        ld hl, (v_e+e1)
+        ld de, (v_e+e2)
+        call add_sat16
+        ld e, (ix+P_KO+ko)
+        ld d, (ix+P_KO+ko+1)
+        call mul16s
+        ld (v_t3+t), hl
+        ld (v_t3+t+2), de
+        ENDM
+
+; STIFF_ROW row, ta, tb -- v_part + row = sat16(rnd14(a_i e_i + t_a + t_b) + F_cmd,row)
+STIFF_ROW MACRO row, ta, tb
+        ld hl, (v_a+row)
+        ld de, (v_e+row)
+        call mul16s
+        ld bc, v_t3+ta
+        call add32m
+        ld bc, v_t3+tb
+        call add32m
+        call rnd14
+        ld e, (ix+P_FORCE+row)
+        ld d, (ix+P_FORCE+row+1)
+        call add_sat16                  ; + the commanded force
+        ld (v_part+row), hl
+        ENDM
+
 ; ---------------------------------------------------------------------------------------------
 ; law_part -- this axis's share of F (golden.partial): STIFF_AXIS the stiffness
 ;   K clamp(X0 - X), the commanded force and, with FLAG_GRAVITY, the sliding mass's weight
@@ -169,93 +212,15 @@ law_lim8:
         ld (v_e+4), hl
         ; K e by six products (golden.stiffness_force): a_i = k_ii - k_ij - k_ik,
         ; t_ij = k_ij (e_i + e_j), F_i = a_i e_i + t_ij + t_ik  (2^-21 N)
-        ld l, (ix+P_KD)
-        ld h, (ix+P_KD+1)
-        ld e, (ix+P_KO)
-        ld d, (ix+P_KO+1)
-        call sub_sat16
-        ld e, (ix+P_KO+2)
-        ld d, (ix+P_KO+2+1)
-        call sub_sat16
-        ld (v_a+0), hl
-        ld l, (ix+P_KD+2)
-        ld h, (ix+P_KD+2+1)
-        ld e, (ix+P_KO)
-        ld d, (ix+P_KO+1)
-        call sub_sat16
-        ld e, (ix+P_KO+4)
-        ld d, (ix+P_KO+4+1)
-        call sub_sat16
-        ld (v_a+2), hl
-        ld l, (ix+P_KD+4)
-        ld h, (ix+P_KD+4+1)
-        ld e, (ix+P_KO+2)
-        ld d, (ix+P_KO+2+1)
-        call sub_sat16
-        ld e, (ix+P_KO+4)
-        ld d, (ix+P_KO+4+1)
-        call sub_sat16
-        ld (v_a+4), hl
-        ld hl, (v_e+0)
-        ld de, (v_e+2)
-        call add_sat16
-        ld e, (ix+P_KO)
-        ld d, (ix+P_KO+1)
-        call mul16s
-        ld (v_t3+0), hl
-        ld (v_t3+2), de
-        ld hl, (v_e+0)
-        ld de, (v_e+4)
-        call add_sat16
-        ld e, (ix+P_KO+2)
-        ld d, (ix+P_KO+2+1)
-        call mul16s
-        ld (v_t3+4), hl
-        ld (v_t3+6), de
-        ld hl, (v_e+2)
-        ld de, (v_e+4)
-        call add_sat16
-        ld e, (ix+P_KO+4)
-        ld d, (ix+P_KO+4+1)
-        call mul16s
-        ld (v_t3+8), hl
-        ld (v_t3+10), de
-        ld hl, (v_a+0)
-        ld de, (v_e+0)
-        call mul16s
-        ld bc, v_t3+0
-        call add32m
-        ld bc, v_t3+4
-        call add32m
-        call rnd14
-        ld e, (ix+P_FORCE+0)
-        ld d, (ix+P_FORCE+0+1)
-        call add_sat16                  ; + the commanded force
-        ld (v_part+0), hl
-        ld hl, (v_a+2)
-        ld de, (v_e+2)
-        call mul16s
-        ld bc, v_t3+0
-        call add32m
-        ld bc, v_t3+8
-        call add32m
-        call rnd14
-        ld e, (ix+P_FORCE+2)
-        ld d, (ix+P_FORCE+2+1)
-        call add_sat16                  ; + the commanded force
-        ld (v_part+2), hl
-        ld hl, (v_a+4)
-        ld de, (v_e+4)
-        call mul16s
-        ld bc, v_t3+4
-        call add32m
-        ld bc, v_t3+8
-        call add32m
-        call rnd14
-        ld e, (ix+P_FORCE+4)
-        ld d, (ix+P_FORCE+4+1)
-        call add_sat16                  ; + the commanded force
-        ld (v_part+4), hl
+        STIFF_A 0, 0, 2
+        STIFF_A 2, 0, 4
+        STIFF_A 4, 2, 4
+        STIFF_T 0, 2, 0, 0
+        STIFF_T 0, 4, 2, 4
+        STIFF_T 2, 4, 4, 8
+        STIFF_ROW 0, 0, 4
+        STIFF_ROW 2, 0, 8
+        STIFF_ROW 4, 4, 8
         ld a, (ix+P_FLAGS)
         and FLAG_GRAVITY
         ret z

@@ -139,13 +139,15 @@ def test_directives(tmp_path):
         ("  db 'abc\n", 1, "unterminated string"),
         ("  REPT 2\n  nop\n", 1, "REPT without ENDM"),
         ("  ENDM\n", 1, "ENDM without MACRO or REPT"),
-        ("m MACRO a\n  ld a, a\n  ENDM\n  m 1, 2\n", 4, "macro 'm' takes 1 argument(s), got 2"),
+        ("m MACRO v\n  ld a, v\n  ENDM\n  m 1, 2\n", 4, "macro 'm' takes 1 argument(s), got 2"),
         ("  REPT later\n  nop\n  ENDM\nlater EQU 2\n", 1, "REPT needs a count known where it"),
         ("  REPT -1\n  nop\n  ENDM\n", 1, "REPT count -1 is outside 0..4096"),
         ("m MACRO\n  ENDM\nm MACRO\n  ENDM\n", 3, "macro 'm' is defined twice"),
         ("  MACRO\n  ENDM\n", 1, "MACRO needs a name"),
         ("  LOCAL x\n", 1, "LOCAL outside a MACRO or REPT body"),
         ("ld MACRO\n  ENDM\n", 1, "'ld' is an instruction or directive"),
+        ("m MACRO add\n  nop\n  ENDM\n", 1, "macro parameter 'add' is an instruction or"),
+        ("m MACRO hl\n  nop\n  ENDM\n", 1, "macro parameter 'hl' is an instruction or"),
     ],
 )
 def test_errors_name_file_and_line(source, line, message):
@@ -253,11 +255,11 @@ def test_local_labels_are_new_at_each_expansion_and_the_use_can_carry_a_label():
 
 
 def test_macros_nest_and_a_comment_keeps_its_words():
-    src = ("one MACRO r\n  inc r ; r counts up\n  ENDM\n"
-           "two MACRO r\n  one r\n  one r\n  ENDM\n  two c\n")
+    src = ("one MACRO reg\n  inc reg ; reg counts up\n  ENDM\n"
+           "two MACRO reg\n  one reg\n  one reg\n  ENDM\n  two c\n")
     assert asm(src) == bytes([0x0C, 0x0C])
     img = Assembler().assemble_text(src)
-    assert any("r counts up" in s.line.text for s in img.statements)
+    assert any("reg counts up" in s.line.text for s in img.statements)
 
 
 def test_an_indented_label_with_a_colon_is_a_label():

@@ -194,6 +194,33 @@ def _wrapped(text: str) -> bool:
     return True
 
 
+class _Symbols:
+    """The symbol table of an assembly: values by lower-cased name, which of them are labels,
+    and the names defined so far in the present pass."""
+
+    def __init__(self, defines: dict[str, int]) -> None:
+        self.values: dict[str, int] = dict(defines)
+        self.labels: set[str] = set()
+        self.defined: set[str] = set()
+
+    def lookup(self, name: str) -> int:
+        try:
+            return self.values[name.lower()]
+        except KeyError:
+            raise Undefined(name) from None
+
+    def define(self, name: str, value: int | None, pass_no: int, label: bool) -> None:
+        """A label (at ``value``) or an EQU (``value`` None: not known yet in the first pass)."""
+        key = name.lower()
+        if pass_no == 1 and (key in self.defined or (not label and key in self.labels)):
+            raise ExprError(f"'{name}' is defined twice")
+        if label and pass_no == 1:
+            self.labels.add(key)
+        self.defined.add(key)
+        if value is not None:
+            self.values[key] = value
+
+
 class Assembler:
     """Assemble a file (and its includes) into an :class:`Image`."""
 
@@ -475,102 +502,106 @@ class Assembler:
         return self.assemble(self._statements(text, name))
 
     def assemble(self, stmts: list[Statement]) -> Image:
-        symbols: dict[str, int] = dict(self.defines)
-        labels: set[str] = set()
-        errors: list[str] = []
-
+        """Two passes over ``stmts`` (the first sizes every statement and defines the labels,
+        the second encodes), then the image."""
+        sy = _Symbols(dict(self.defines))
         for pass_no in (1, 2):
-            pc = 0
-            defined: set[str] = set()
-            for st in stmts:
-                st.addr = pc
-
-                def lookup(name: str, _p=pass_no) -> int:
-                    key = name.lower()
-                    if key in symbols:
-                        return symbols[key]
-                    if _p == 1:
-                        raise Undefined(name)
-                    raise Undefined(name)
-
-                unknown: list[str] = []
-
-                def value(text: str, _st=st, _p=pass_no, _lookup=lookup, _u=unknown) -> int:
-                    try:
-                        return evaluate(text, _lookup, _st.addr)
-                    except Undefined as e:
-                        if _p == 1:
-                            _u.append(e.name)
-                            return 0
-                        raise
-
-                try:
-                    if st.label and st.op != "equ":
-                        key = st.label.lower()
-                        if pass_no == 1:
-                            if key in defined:
-                                raise ExprError(f"'{st.label}' is defined twice")
-                            labels.add(key)
-                        defined.add(key)
-                        symbols[key] = pc
-                    if st.op is None or st.op == "end":
-                        continue
-                    if st.op == "equ":
-                        if len(st.args) != 1:
-                            raise ExprError("EQU expects one value")
-                        key = st.label.lower()
-                        if pass_no == 1 and (key in defined or key in labels):
-                            raise ExprError(f"'{st.label}' is defined twice")
-                        defined.add(key)
-                        try:
-                            symbols[key] = evaluate(st.args[0], lookup, pc)
-                        except Undefined:
-                            if pass_no == 2:
-                                raise
-                        continue
-                    if st.op == "org":
-                        if len(st.args) != 1:
-                            raise ExprError("ORG expects one address")
-                        pc = self._known(st.args[0], lookup, pc, "ORG")
-                        if not 0 <= pc <= 0xFFFF:
-                            raise ExprError(f"ORG address {pc:#x} is outside 0..0xFFFF")
-                        st.addr = pc
-                        continue
-                    if st.op in ("ds", "defs"):
-                        if not 1 <= len(st.args) <= 2:
-                            raise ExprError("DS expects a size and an optional fill byte")
-                        size = self._known(st.args[0], lookup, pc, "DS")
-                        fill = value(st.args[1]) if len(st.args) == 2 else 0
-                        if size < 0:
-                            raise ExprError(f"DS size {size} is negative")
-                        if not -0x80 <= fill <= 0xFF:
-                            raise ExprError(f"DS fill {fill} does not fit a byte")
-                        st.data = bytes([fill & 0xFF]) * size
-                    elif st.op in ("db", "defb", "defm", "dw", "defw"):
-                        st.data = self._data(st, value)
-                    else:
-                        try:
-                            instr = self._instruction(st, value)
-                        except ExprError:
-                            if unknown:  # a placeholder made it invalid: name the real cause
-                                raise Undefined(unknown[0]) from None
-                            raise
-                        if pass_no == 1:
-                            st.data = bytes(instr.size)
-                        else:
-                            try:
-                                st.data = instr.encode(pc)
-                            except zi.InstrError as e:
-                                raise ExprError(_reword(st, e.reason)) from None
-                            st.tstates = tstates(st.data)
-                    pc += len(st.data)
-                    if pc > 0x10000:
-                        raise ExprError("code runs past address 0xFFFF")
-                except ExprError as e:
-                    errors.append(f"{st.line.where()}: {e}")
+            errors = self._pass(stmts, sy, pass_no)
             if errors:
                 raise AsmError(errors)
+        return self._image(stmts, sy)
 
+    def _pass(self, stmts: list[Statement], sy: _Symbols, pass_no: int) -> list[str]:
+        pc = 0
+        sy.defined = set()
+        errors: list[str] = []
+        for st in stmts:
+            st.addr = pc
+            try:
+                pc = self._statement(st, sy, pass_no, pc)
+                if pc > 0x10000:
+                    raise ExprError("code runs past address 0xFFFF")
+            except ExprError as e:
+                errors.append(f"{st.line.where()}: {e}")
+        return errors
+
+    def _statement(self, st: Statement, sy: _Symbols, pass_no: int, pc: int) -> int:
+        """One statement in one pass: its label, then its directive or instruction; returns
+        the address after it."""
+        unknown: list[str] = []
+
+        def value(text: str) -> int:  # in the first pass an undefined name counts as 0
+            try:
+                return evaluate(text, sy.lookup, st.addr)
+            except Undefined as e:
+                if pass_no == 1:
+                    unknown.append(e.name)
+                    return 0
+                raise
+
+        if st.label and st.op != "equ":
+            sy.define(st.label, pc, pass_no, label=True)
+        if st.op is None or st.op == "end":
+            return pc
+        if st.op == "equ":
+            self._equ(st, sy, pass_no, pc)
+            return pc
+        if st.op == "org":
+            if len(st.args) != 1:
+                raise ExprError("ORG expects one address")
+            pc = self._known(st.args[0], sy.lookup, pc, "ORG")
+            if not 0 <= pc <= 0xFFFF:
+                raise ExprError(f"ORG address {pc:#x} is outside 0..0xFFFF")
+            st.addr = pc
+            return pc
+        if st.op in ("ds", "defs"):
+            st.data = self._space(st, sy, value, pc)
+        elif st.op in ("db", "defb", "defm", "dw", "defw"):
+            st.data = self._data(st, value)
+        else:
+            st.data = self._code(st, value, unknown, pass_no, pc)
+        return pc + len(st.data)
+
+    @staticmethod
+    def _equ(st: Statement, sy: _Symbols, pass_no: int, pc: int) -> None:
+        if len(st.args) != 1:
+            raise ExprError("EQU expects one value")
+        try:
+            v = evaluate(st.args[0], sy.lookup, pc)
+        except Undefined:
+            if pass_no == 2:
+                raise
+            v = None  # known in the second pass
+        sy.define(st.label, v, pass_no, label=False)
+
+    def _space(self, st: Statement, sy: _Symbols, value, pc: int) -> bytes:
+        if not 1 <= len(st.args) <= 2:
+            raise ExprError("DS expects a size and an optional fill byte")
+        size = self._known(st.args[0], sy.lookup, pc, "DS")
+        fill = value(st.args[1]) if len(st.args) == 2 else 0
+        if size < 0:
+            raise ExprError(f"DS size {size} is negative")
+        if not -0x80 <= fill <= 0xFF:
+            raise ExprError(f"DS fill {fill} does not fit a byte")
+        return bytes([fill & 0xFF]) * size
+
+    def _code(self, st: Statement, value, unknown: list[str], pass_no: int, pc: int) -> bytes:
+        try:
+            instr = self._instruction(st, value)
+        except ExprError:
+            if unknown:  # a placeholder made it invalid: name the real cause
+                raise Undefined(unknown[0]) from None
+            raise
+        if pass_no == 1:
+            return bytes(instr.size)
+        try:
+            data = instr.encode(pc)
+        except zi.InstrError as e:
+            raise ExprError(_reword(st, e.reason)) from None
+        st.tstates = tstates(data)
+        return data
+
+    def _image(self, stmts: list[Statement], sy: _Symbols) -> Image:
         spelled = {k.lower(): k for k in self.defines}
         for st in stmts:
             if st.label:
@@ -582,8 +613,8 @@ class Assembler:
                 if a in memory:
                     raise AsmError([f"{st.line.where()}: overwrites address {a:#06x}"])
                 memory[a] = b
-        named = {spelled[k]: v for k, v in symbols.items()}
-        return Image(memory, named, stmts, {spelled[k] for k in labels})
+        named = {spelled[k]: v for k, v in sy.values.items()}
+        return Image(memory, named, stmts, {spelled[k] for k in sy.labels})
 
     @staticmethod
     def _known(text: str, lookup, pc: int, what: str) -> int:

@@ -1766,9 +1766,4 @@ filters:                                ; acceptance ranges (lo, hi) of the CAN 
         DW ID_PING, ID_PING
 
 ; ---- IM 2 vector table -------------------------------------------------------------------------
-        ORG VECTOR_PAGE * 256 + VEC_TIMER
-        DW isr_timer
-        ORG VECTOR_PAGE * 256 + VEC_CAN_RX
-        DW isr_can_rx
-        ORG VECTOR_PAGE * 256 + VEC_CAN_TX
-        DW isr_can_tx
+        VECTOR_TABLE

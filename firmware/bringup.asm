@@ -137,9 +137,4 @@ isr_can_tx:
         INCLUDE "can.asm"
 
 ; ---- IM 2 vector table -------------------------------------------------------------------------
-        ORG VECTOR_PAGE * 256 + VEC_TIMER
-        DW isr_timer
-        ORG VECTOR_PAGE * 256 + VEC_CAN_RX
-        DW isr_can_rx
-        ORG VECTOR_PAGE * 256 + VEC_CAN_TX
-        DW isr_can_tx
+        VECTOR_TABLE

@@ -305,6 +305,47 @@ neg32:                          ; DE:HL = -DE:HL (two's complement; -2^31 stays 
         ld d, a
         ret
 
+; RND_LEFT half, bits -- the body of rnd(16 - bits): + half in byte 1, then D:E:H shifted
+;   left `bits` times (the overflow flag of each shift tells a result that does not fit)
+RND_LEFT MACRO half, bits
+        ld a,h
+        add a,half
+        call c,rk_carry         ; the rounding carries into DE
+        ex de,hl
+        REPT bits - 1
+        rla
+        adc hl,hl               ; one bit left; V: the result does not fit
+        jp pe,rk_sat
+        ENDM
+        rla
+        adc hl,hl               ; one bit left; V: the result does not fit
+        ret po
+        jp rk_sat
+        ENDM
+
+; RND_RIGHT half, mask, bits -- the body of rnd(8 + bits): + half in byte 1 and in the range
+;   check of D (`mask`: the bits above the result, all equal when it fits), then D:E:H
+;   shifted right `bits` times
+RND_RIGHT MACRO half, mask, bits
+        ld a,h
+        add a,half
+        ld h,a
+        call c,rk_carry
+        ld a,d
+        add a,half
+        and mask
+        jr nz,rk_dsat           ; the bits above the result not all equal: does not fit
+        ld a,d
+        REPT bits
+        rra
+        rr e
+        rr h
+        ENDM
+        ld l,h
+        ld h,e
+        ret
+        ENDM
+
 ; ---------------------------------------------------------------------------------------------
 ; rnd8, rnd10 .. rnd16 -- round DE:HL right by n bits (half up) and saturate to s16:
 ;   HL = sat16((DE:HL + 2^(n-1)) >> n), as golden.rnd16s. The rounding constant is added to
@@ -319,39 +360,9 @@ neg32:                          ; DE:HL = -DE:HL (two's complement; -2^31 stays 
 ;             rnd11 97..180, rnd12 97..200, rnd13 93..197, rnd14 93..168, rnd15 72..139,
 ;             rnd16 43..71 (low: saturated early; high: the rounding carries into D)
 ; ---------------------------------------------------------------------------------------------
-rnd13:  ld a,h
-        add a,16
-        call c,rk_carry         ; the rounding carries into DE
-        ex de,hl
-        rla
-        adc hl,hl               ; one bit left; V: the result does not fit
-        jp pe,rk_sat
-        rla
-        adc hl,hl               ; one bit left; V: the result does not fit
-        jp pe,rk_sat
-        rla
-        adc hl,hl               ; one bit left; V: the result does not fit
-        ret po
-        jp rk_sat
-rnd14:  ld a,h
-        add a,32
-        call c,rk_carry         ; the rounding carries into DE
-        ex de,hl
-        rla
-        adc hl,hl               ; one bit left; V: the result does not fit
-        jp pe,rk_sat
-        rla
-        adc hl,hl               ; one bit left; V: the result does not fit
-        ret po
-        jp rk_sat
-rnd15:  ld a,h
-        add a,64
-        call c,rk_carry         ; the rounding carries into DE
-        ex de,hl
-        rla
-        adc hl,hl               ; one bit left; V: the result does not fit
-        ret po
-        jp rk_sat
+rnd13:  RND_LEFT 16, 3
+rnd14:  RND_LEFT 32, 2
+rnd15:  RND_LEFT 64, 1
 rnd16:  ld a,h
         add a,80h
         ex de,hl
@@ -362,69 +373,9 @@ rnd16:  ld a,h
         ret po                  ; 7FFF + carry: the rounding overflowed
         dec hl                  ; 7FFFh
         ret
-rnd10:  ld a,h
-        add a,2
-        ld h,a
-        call c,rk_carry
-        ld a,d
-        add a,2
-        and 252
-        jr nz,rk_dsat           ; bits 31 .. 25 not all equal: does not fit
-        ld a,d
-        rra
-        rr e
-        rr h
-        rra
-        rr e
-        rr h
-        ld l,h
-        ld h,e
-        ret
-rnd11:  ld a,h
-        add a,4
-        ld h,a
-        call c,rk_carry
-        ld a,d
-        add a,4
-        and 248
-        jr nz,rk_dsat           ; bits 31 .. 26 not all equal: does not fit
-        ld a,d
-        rra
-        rr e
-        rr h
-        rra
-        rr e
-        rr h
-        rra
-        rr e
-        rr h
-        ld l,h
-        ld h,e
-        ret
-rnd12:  ld a,h
-        add a,8
-        ld h,a
-        call c,rk_carry
-        ld a,d
-        add a,8
-        and 240
-        jr nz,rk_dsat           ; bits 31 .. 27 not all equal: does not fit
-        ld a,d
-        rra
-        rr e
-        rr h
-        rra
-        rr e
-        rr h
-        rra
-        rr e
-        rr h
-        rra
-        rr e
-        rr h
-        ld l,h
-        ld h,e
-        ret
+rnd10:  RND_RIGHT 2, 252, 2     ; bits 31 .. 25 not all equal: does not fit
+rnd11:  RND_RIGHT 4, 248, 3     ; bits 31 .. 26 not all equal: does not fit
+rnd12:  RND_RIGHT 8, 240, 4     ; bits 31 .. 27 not all equal: does not fit
 rk_carry:                       ; DE += 1 after a rounding carry; on 7FFFh -> 8000h the
         inc e                   ; sum overflowed: return from the rnd routine with 7FFFh
         ret nz

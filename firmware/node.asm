@@ -85,3 +85,16 @@ node_id_plus:
         ld d, 0
         add hl, de
         ret
+
+; ---------------------------------------------------------------------------------------------
+; VECTOR_TABLE -- the IM 2 vector table in the ROM's last page (VECTOR_PAGE, which init loads
+; into I): isr_timer, isr_can_rx and isr_can_tx, which every node firmware defines.
+; ---------------------------------------------------------------------------------------------
+VECTOR_TABLE MACRO
+        ORG VECTOR_PAGE * 256 + VEC_TIMER
+        DW isr_timer
+        ORG VECTOR_PAGE * 256 + VEC_CAN_RX
+        DW isr_can_rx
+        ORG VECTOR_PAGE * 256 + VEC_CAN_TX
+        DW isr_can_tx
+        ENDM

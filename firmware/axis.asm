@@ -20,9 +20,9 @@ CRC_HL  MACRO                           ; one CRC-8 step: A = crc_table[A xor (H
 
 FW_VERSION      EQU 2
 WAIT_LOOPS      EQU 30
-CMD_DEADLINE    EQU (CLOCK_HZ_K * 1000 / RATE_HZ - CMD_STEP_T) / 16 ; tick time after which
+CMD_DEADLINE    EQU TICK_16T - (CMD_STEP_T + 15) / 16 ; tick time after which
                                         ; no command step starts (it would reach the edge)
-CMD_DEADLINE_SHORT EQU (CLOCK_HZ_K * 1000 / RATE_HZ - CMD_STEP_SHORT_T) / 16 ; the same, for
+CMD_DEADLINE_SHORT EQU TICK_16T - (CMD_STEP_SHORT_T + 15) / 16 ; the same, for
                                         ; a step that is not a hill record's
 CQ_DEPTH        EQU 32                  ; command queue entries (a power of two, at most 32):
                                         ; two whole sets back to back (22 frames) fit

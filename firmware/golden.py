@@ -173,6 +173,7 @@ def constants_for_include(c: AxisConstants) -> dict[str, int]:
         "CW_Q": c.cw_q, "CR_Q": c.cr_q, "GMS_Q": c.gms_q, "GP0_Q": c.gp0_q,
         "DAC_K1": c.dac_k(1), "DAC_K2": c.dac_k(2), "DAC_K3": c.dac_k(3),
         "PART_DEADLINE": c.part_deadline_16t, "STIFF_AXIS": STIFF_AXIS,
+        "TICK_16T": c.budget_t // 16,
         "HILL0_AXIS": HILL0_AXIS, "HILL1_AXIS": HILL1_AXIS,
     }
 

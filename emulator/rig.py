@@ -17,7 +17,7 @@ from pathlib import Path
 
 import can
 import numpy as np
-from impctl.firmware.build import DEFAULT_RATE_HZ, cached
+from impctl.firmware.build import DEFAULT_RATE_HZ, Build, cached
 from impctl.protocol.bustiming import frame_bits
 from impctl.reference.params import DEFAULT_ARM, ArmParams
 from impctl.reference.plant import Plant
@@ -94,9 +94,11 @@ class Rig:
     sample_listeners: list[Callable[[int], None]] = field(default_factory=list)
     """Called as listener(t) each time the encoders are sampled from the plant (every slice
     of a period)."""
+    firmware: Build | None = None
+    """The ROM the three boards run (None: the project's axis firmware for ``rate_hz``)."""
 
     def __post_init__(self) -> None:
-        fw = cached("axis", self.rate_hz)
+        fw = self.firmware or cached("axis", self.rate_hz)
         self.fw = fw
         self.budget_t = round(self.clock_hz / self.rate_hz)
         self.bus = BusModel(self.clock_hz, self.bitrate)

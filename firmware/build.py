@@ -82,16 +82,33 @@ def build(name: str = "bringup", out_dir: Path | None = None,
     return build_source(FIRMWARE_DIR / SOURCES[name], out_dir, rate_hz, name, deadline_period_t)
 
 
+def user_firmware(source: str | Path, rate_hz: int = DEFAULT_RATE_HZ) -> Build:
+    """A user's own axis firmware for the rig (``impctl run/cycles --firmware FILE.asm``):
+    assembled like the project's, with the generated includes for ``rate_hz`` and the
+    project's sources (``INCLUDE "law.asm"`` …) on the include path. The board contract it
+    must keep is docs/board.md. Raises AsmError (``file:line: message``) or FileNotFoundError."""
+    path = Path(source)
+    if not path.is_file():
+        raise FileNotFoundError(f"{source}: no such firmware source")
+    return _user_build(str(path.resolve()), path.stat().st_mtime_ns, int(rate_hz))
+
+
+@lru_cache(maxsize=8)
+def _user_build(path: str, mtime_ns: int, rate_hz: int) -> Build:
+    return build_source(Path(path), None, rate_hz)  # (a changed file has a new mtime)
+
+
 def build_source(source: Path, out_dir: Path | None = None, rate_hz: int = DEFAULT_RATE_HZ,
                  name: str | None = None, deadline_period_t: int | None = None) -> Build:
-    """Assemble any source with the generated includes available. Outputs (and a copy of the
-    generated includes) are written to ``out_dir`` only when assembly succeeds."""
+    """Assemble any source with the generated includes (and the project's sources) on the
+    include path. Outputs (and a copy of the generated includes) are written to ``out_dir``
+    only when assembly succeeds."""
     name = name or Path(source).stem
     extra = golden.constants_for_include(golden.AxisConstants(
         rate_hz=int(rate_hz), deadline_period_t=deadline_period_t))
     with tempfile.TemporaryDirectory() as tmp:
         generate.write(Path(tmp), extra, int(rate_hz))
-        image = Assembler(include_dirs=[Path(tmp)]).assemble_file(source)
+        image = Assembler(include_dirs=[Path(tmp), FIRMWARE_DIR]).assemble_file(source)
         paths: dict[str, Path] = {}
         if out_dir is not None:
             paths = write_all(image, Path(out_dir), name, hardware.ROM_SIZE)

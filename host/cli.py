@@ -102,6 +102,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--stiffness/--damping apply to figure3, contact and free")
     if args.stiffness is not None:
         args.stiffness = stiffness_matrix(parse_floats(args.stiffness, "--stiffness"))
+    if args.firmware is not None:
+        if args.scenario not in SCENARIOS or args.engine != "rig":
+            raise UsageError("--firmware runs on the rig a scenario (figure3, contact, free; "
+                             "--engine rig)")
+        _user_firmware(args.firmware, args.rate)  # its assembler errors, before anything runs
     if args.out:
         _out_dir(args.out)
     if getattr(args, "vcd", None):
@@ -180,6 +185,22 @@ def cmd_accuracy(args: argparse.Namespace) -> int:
     return 0 if r["mismatches_vs_golden"] == 0 else 1
 
 
+def _user_firmware(source: str | None, rate_hz: int):
+    """``--firmware FILE.asm`` built for the rate, or None; a bad source is a usage error
+    naming its file and line."""
+    if source is None:
+        return None
+    from impctl.firmware.assembler import AsmError
+    from impctl.firmware.build import user_firmware
+
+    try:
+        return user_firmware(source, rate_hz)
+    except FileNotFoundError as e:
+        raise UsageError(f"--firmware: {e}") from None
+    except AsmError as e:
+        raise UsageError("--firmware: the source does not assemble:\n" + str(e)) from None
+
+
 def cmd_cycles(args: argparse.Namespace) -> int:
     from impctl.host import fixedpoint
 
@@ -187,7 +208,10 @@ def cmd_cycles(args: argparse.Namespace) -> int:
         if f:
             _out_dir(str(Path(f).parent))
     recorded: dict | None = {} if (args.timeline or args.vcd) else None
-    r = fixedpoint.cycles(args.rate, args.ticks, core=args.core, recorded=recorded)
+    fw = _user_firmware(args.firmware, args.rate)
+    r = fixedpoint.cycles(args.rate, args.ticks, core=args.core, recorded=recorded, fw=fw)
+    if fw is not None:
+        r["firmware"] = args.firmware
     if recorded:
         r["files"] = fixedpoint.write_recorded(recorded, r, timeline=args.timeline,
                                                vcd=args.vcd)
@@ -509,6 +533,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="control rate, Hz")
     cy.add_argument("--ticks", type=positive(int, "--ticks", 1, 100_000), default=50)
     cy.add_argument("--core", choices=CORES, default="z80")
+    cy.add_argument("--firmware", default=None, metavar="FILE.asm",
+                    help="measure your own axis firmware (the board contract: docs/board.md)")
     cy.add_argument("--json", action="store_true")
     cy.add_argument("--timeline", default=None, metavar="FILE.png",
                     help="draw the worst tick and the worst tick with a command arriving")
@@ -645,6 +671,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=positive(float, "--duration", 0, 600), default=None,
                    help="simulated seconds (default: the scenario's)")
     r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--firmware", default=None, metavar="FILE.asm",
+                   help="run your own axis firmware on the rig's three boards (assembled with "
+                        "the generated includes and the project's sources on the include "
+                        "path; the board contract: docs/board.md)")
     r.add_argument("--stiffness", default=None, metavar="K",
                    help="the scenario's stiffness instead, N/m: one value (isotropic), three "
                         "(kx,ky,kz) or the six entries k11,k22,k33,k12,k13,k23 of a symmetric "

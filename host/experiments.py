@@ -10,6 +10,7 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
+from impctl.firmware.build import user_firmware
 from impctl.protocol.limits import DEFAULT_RATE_HZ
 from impctl.reference import closedloop, scenarios
 
@@ -38,6 +39,8 @@ class RunOptions:
     vcd: str | None = None
     vcd_from: float = 0.0
     vcd_to: float | None = None
+    firmware: str | None = None
+    """A user's own axis firmware source for the rig (None: the project's)."""
 
     @classmethod
     def of(cls, ns: object) -> RunOptions:
@@ -58,6 +61,7 @@ def run(args: RunOptions) -> dict:
     if args.engine == "rig":
         from impctl.host.supervisor import run_rig
 
+        fw = user_firmware(args.firmware, int(args.rate)) if args.firmware else None
         mirror = open_bus(args.interface, args.channel) if args.interface else None
         rec = Recorder(out) if out is not None else None
         vcd = args.vcd
@@ -70,7 +74,8 @@ def run(args: RunOptions) -> dict:
                 r = run_rig(sc, rate_hz=int(args.rate), duration_s=args.duration,
                             mirror=mirror, progress=progress_bar(f"impctl run {sc.name}"),
                             on_period=rec.period if rec else None,
-                            stop=lambda: sig["signal"] is not None, on_rig=on_rig)
+                            stop=lambda: sig["signal"] is not None, on_rig=on_rig,
+                            firmware=fw)
         finally:
             if mirror is not None:
                 mirror.shutdown()
@@ -98,6 +103,7 @@ def run(args: RunOptions) -> dict:
         dev_golden = np.linalg.norm(np.array(traj.x) - np.array(gold.x), axis=1)
         boards = rig.boards.values()
         extra = {
+            "firmware": args.firmware or "axis",
             "max_deviation_from_float_m": float(dev.max()),
             "max_deviation_from_golden_m": float(dev_golden.max()),
             "bus_load": rig.bus.busy_t / rig.t,

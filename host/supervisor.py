@@ -11,7 +11,7 @@ import can
 import numpy as np
 from impctl.emulator.rig import Rig
 from impctl.firmware import domain, safety
-from impctl.firmware.build import DEFAULT_RATE_HZ
+from impctl.firmware.build import DEFAULT_RATE_HZ, Build
 from impctl.firmware.golden import ParamSet
 from impctl.protocol import dbc
 from impctl.protocol.codec import Encoder, params_from_command
@@ -157,15 +157,16 @@ def run_rig(sc: Scenario, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | No
             fault: Callable[[Rig, Supervisor, int], None] | None = None,
             on_period: Callable[[closedloop.Trajectory, Rig], None] | None = None,
             stop: Callable[[], bool] | None = None,
-            on_rig: Callable[[Rig], None] | None = None) -> RigRun:
+            on_rig: Callable[[Rig], None] | None = None,
+            firmware: Build | None = None) -> RigRun:
     """Run ``sc`` with the emulated boards in the loop; the same bookkeeping as the float twin.
     ``mirror`` (a python-can bus) receives a copy of every frame as it ends on the wire;
     ``fault(rig, supervisor, k)`` runs before boot (k = −1) and at the start of every period
     k (fault injection); ``on_period(traj, rig)`` after every period; the run ends early when
     ``stop()`` turns true; ``on_rig(rig)`` runs as soon as the rig exists, before it powers up
-    (instruments: waveforms)."""
+    (instruments: waveforms); ``firmware``: the boards' ROM (None: the project's)."""
     plant = Plant(wall=sc.wall, q=joints_for(sc.start))
-    rig = Rig(plant, rate_hz=rate_hz, core=core)
+    rig = Rig(plant, rate_hz=rate_hz, core=core, firmware=firmware)
     if on_rig is not None:
         on_rig(rig)
     if mirror is not None:

@@ -190,3 +190,60 @@ def test_the_same_rom_gives_the_same_ticks_whether_its_rate_fits_or_not(at_25):
             assert not a["fits"] and b["overruns"] == 0
             assert abs(a["busy_t"]["max"] - b["busy_t"]["max"]) <= 2000
             assert abs(a["busy_t"]["median"] - b["busy_t"]["median"]) <= 2000
+
+
+def _variant(tmp_path, extra_nops: int):
+    """The project's axis firmware with ``extra_nops`` NOPs at the end of every tick (after
+    the DAC write and the status frame): a user's own firmware, written beside the tests."""
+    from impctl.firmware.build import FIRMWARE_DIR
+
+    src = (FIRMWARE_DIR / "axis.asm").read_text()
+    end = "        out (PORT_WDT), a\n        ret\n"
+    assert src.count(end) == 1
+    src = src.replace(end, f"        out (PORT_WDT), a\n        REPT {extra_nops}\n        nop\n"
+                           "        ENDM\n        ret\n")
+    path = tmp_path / "mine.asm"
+    path.write_text(src)  # its INCLUDEs (law.asm, impctl.inc …) come from the include path
+    return path
+
+
+def test_a_users_own_firmware_is_measured_to_the_t_state(tmp_path, capsys):
+    import json
+
+    from impctl.firmware.build import user_firmware
+    from impctl.host.cli import main
+
+    mine = _variant(tmp_path, 100)
+    ours = fixedpoint.cycles(50, 3)
+    theirs = fixedpoint.cycles(50, 3, fw=user_firmware(mine, 50))
+    for wl in ("worst", "idle"):
+        for a, b in zip(ours["workloads"][wl], theirs["workloads"][wl], strict=True):
+            assert b["busy_t"]["max"] - a["busy_t"]["max"] == 400  # 100 NOPs, 4 T each
+    assert main(["cycles", "--firmware", str(mine), "--ticks", "2", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["firmware"] == str(mine) and r["fits"]
+
+
+def test_a_users_firmware_that_does_not_assemble_is_refused_naming_file_and_line(tmp_path,
+                                                                                 capsys):
+    from impctl.host.cli import main
+
+    bad = tmp_path / "bad.asm"
+    bad.write_text('        INCLUDE "impctl.inc"\n        ld a, (nowhere)\n')
+    assert main(["cycles", "--firmware", str(bad)]) == 2
+    assert f"{bad}:2: undefined symbol 'nowhere'" in capsys.readouterr().err
+    assert main(["run", "figure3", "--firmware", str(tmp_path / "absent.asm")]) == 2
+    assert "absent.asm: no such firmware source" in capsys.readouterr().err
+    assert main(["run", "compare", "--firmware", str(bad)]) == 2
+
+
+def test_a_users_own_firmware_runs_a_scenario_on_the_rig(tmp_path, capsys):
+    import json
+
+    from impctl.host.cli import main
+
+    mine = _variant(tmp_path, 100)  # the same law, 400 T later done: the same arm motion
+    assert main(["run", "figure3", "--firmware", str(mine), "--duration", "0.5", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["firmware"] == str(mine) and r["overruns"] == 0
+    assert r["max_deviation_from_golden_m"] < 1e-3

@@ -47,6 +47,15 @@ class BusModel:
     """Fault injection: maps each submitted frame (and its sender) to the frame the wire
     carries, or None to drop it."""
 
+    def hold(self, t: int, duration_t: int) -> int:
+        """Something outside the frames the model times (a babbling node that wins every
+        arbitration) holds the bus for ``duration_t`` from ``t`` or from when it is free, the
+        start returned: every frame queued meanwhile waits, and goes out in order after."""
+        start = max(t, self.free_at)
+        self.free_at = start + duration_t
+        self.busy_t += duration_t
+        return start
+
     def submit(self, sender: int, msg: can.Message, t: int) -> int:
         """Queue ``msg`` at T-state ``t``; return the T-state its transmission ends."""
         if self.tamper is not None:

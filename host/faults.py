@@ -11,6 +11,7 @@ so a reason in the status of tick k means the law of tick k already ran on the s
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import can
 import numpy as np
@@ -26,10 +27,6 @@ from .supervisor import run_rig
 FAULT_AT_S = 1.0
 FLOOD_S = 0.5
 CORRUPT_FRACTION = 0.1
-FAULTS = ("supervisor-loss", "stale-state", "partial-loss", "corrupt", "replay", "flood",
-          "reboot", "overrun", "second-supervisor")
-
-
 def base_scenario() -> scenarios.Scenario:
     """A slow move across the workspace, its equilibrium stepped every 0.1 s (so commands
     keep flowing), so that a fault strikes an arm in motion."""
@@ -42,13 +39,15 @@ def base_scenario() -> scenarios.Scenario:
 
 
 @dataclass
-class Injector:
-    """Injects fault ``kind`` from tick FAULT_AT_S · rate on: through the bus (``tamper``)
-    and at the start of every period (``__call__``, the hook ``run_rig`` calls)."""
+class Fault:
+    """A fault injected from tick FAULT_AT_S · rate on, through the bus (``on_frame``: each
+    frame a sender submits, to the frame the wire carries or None) and at the start of every
+    period (``strike``); an instance is the hook ``run_rig`` calls (``__call__``). ``reason``:
+    the SAFE_* bits the axes should report (None: they answer by rejecting frames)."""
 
-    kind: str
     rate_hz: int
     seed: int = 0
+    reason: ClassVar[int | None] = None
     active: bool = False
 
     def __post_init__(self) -> None:
@@ -58,25 +57,11 @@ class Injector:
         self.injected = 0
         self._cmd_ids = {m.frame_id for m in dbc.database().messages
                          if m.name.startswith(("CMD_", "COMMIT"))}
-        self._state3 = dbc.message("JOINT_STATE_3").frame_id
-        self._partial1 = dbc.message("PARTIAL_1").frame_id
 
     def tamper(self, sender: int, msg: can.Message) -> can.Message | None:
         if msg.arbitration_id in self._cmd_ids and len(self.recorded) < 200:
             self.recorded.append(msg)  # what a replay attacker captures
-        if not self.active:
-            return msg
-        if self.kind == "stale-state" and msg.arbitration_id == self._state3:
-            return None  # axis 3's joint states no longer reach the bus
-        if self.kind == "partial-loss" and msg.arbitration_id == self._partial1:
-            return None  # axis 1's share of the force no longer reaches the others
-        if self.kind == "corrupt" and self.rng.random() < CORRUPT_FRACTION and msg.dlc:
-            data = bytearray(msg.data)
-            data[int(self.rng.integers(0, len(data)))] ^= 1 << int(self.rng.integers(0, 8))
-            self.injected += 1
-            return can.Message(arbitration_id=msg.arbitration_id, data=bytes(data),
-                               is_extended_id=False)
-        return msg
+        return self.on_frame(sender, msg) if self.active else msg
 
     def __call__(self, rig, sup, k: int) -> None:
         """Called before boot (k = −1) and at the start of every period k."""
@@ -85,39 +70,130 @@ class Injector:
         if k < self.fault_tick:
             return
         self.active = True
-        if self.kind == "supervisor-loss":
-            sup.heartbeat = sup.commands = False
-        elif self.kind == "replay" and k < self.fault_tick + 10:
-            rig.send(self.recorded[:40])  # old valid frames, again
+        self.strike(rig, sup, k)
+
+    def on_frame(self, sender: int, msg: can.Message) -> can.Message | None:
+        return msg
+
+    def strike(self, rig, sup, k: int) -> None:
+        pass
+
+
+class SupervisorLoss(Fault):
+    """The supervisor stops: no heartbeat, no commands."""
+
+    reason = safety.SAFE_HEARTBEAT
+
+    def strike(self, rig, sup, k: int) -> None:
+        sup.heartbeat = sup.commands = False
+
+
+class _Drop(Fault):
+    """The frames of one identifier no longer reach the bus."""
+
+    frame: ClassVar[str]
+
+    def on_frame(self, sender: int, msg: can.Message) -> can.Message | None:
+        return None if msg.arbitration_id == dbc.message(self.frame).frame_id else msg
+
+
+class StaleState(_Drop):
+    """Axis 3's joint states no longer reach the bus."""
+
+    reason = safety.SAFE_STALE
+    frame = "JOINT_STATE_3"
+
+
+class PartialLoss(_Drop):
+    """Axis 1's share of the force no longer reaches the others."""
+
+    reason = safety.SAFE_PARTIAL
+    frame = "PARTIAL_1"
+
+
+class Corrupt(Fault):
+    """CORRUPT_FRACTION of the frames with data get one bit flipped."""
+
+    def on_frame(self, sender: int, msg: can.Message) -> can.Message | None:
+        if self.rng.random() < CORRUPT_FRACTION and msg.dlc:
+            data = bytearray(msg.data)
+            data[int(self.rng.integers(0, len(data)))] ^= 1 << int(self.rng.integers(0, 8))
+            self.injected += 1
+            return can.Message(arbitration_id=msg.arbitration_id, data=bytes(data),
+                               is_extended_id=False)
+        return msg
+
+
+class Replay(Fault):
+    """Old valid command frames, 40 per period for 10 periods."""
+
+    def strike(self, rig, sup, k: int) -> None:
+        if k < self.fault_tick + 10:
+            rig.send(self.recorded[:40])
             self.injected += min(40, len(self.recorded))
-        elif self.kind == "flood" and k == self.fault_tick:
-            # A babbling node at identifier 0 wins every arbitration for FLOOD_S: nothing else
-            # reaches the wire meanwhile; what waits goes out, in order, once it stops.
-            hold = round(FLOOD_S * rig.clock_hz)
-            frame_t = 47 * rig.clock_hz // rig.bitrate + 1  # DLC 0: 47 bits
-            start = max(rig.t, rig.bus.free_at)
-            rig.bus.free_at = start + hold
-            rig.bus.busy_t += hold
-            babble = can.Message(arbitration_id=0x000, data=b"", is_extended_id=False)
-            for board in rig.boards.values():  # the axes' filters drop it: shown once
-                board.deliver(babble, at_t=start + frame_t)
-            self.injected += hold // frame_t
-        elif self.kind == "reboot" and k == self.fault_tick:
+
+
+class Flood(Fault):
+    """A babbling node at identifier 0 wins every arbitration for FLOOD_S: nothing else
+    reaches the wire meanwhile; what waits goes out, in order, once it stops."""
+
+    reason = safety.SAFE_STALE | safety.SAFE_HEARTBEAT
+
+    def strike(self, rig, sup, k: int) -> None:
+        if k != self.fault_tick:
+            return
+        hold = round(FLOOD_S * rig.clock_hz)
+        frame_t = 47 * rig.clock_hz // rig.bitrate + 1  # DLC 0: 47 bits
+        start = rig.bus.hold(rig.t, hold)
+        babble = can.Message(arbitration_id=0x000, data=b"", is_extended_id=False)
+        for board in rig.boards.values():  # the axes' filters drop it: shown once
+            board.deliver(babble, at_t=start + frame_t)
+        self.injected += hold // frame_t
+
+
+class Reboot(Fault):
+    """Axis 2 resets (a brown-out) and boots again."""
+
+    reason = safety.SAFE_BOOT
+
+    def strike(self, rig, sup, k: int) -> None:
+        if k == self.fault_tick:
             rig.boards[2].reset()
             self.injected += 1
-        elif self.kind == "second-supervisor":
-            # another supervisor's heartbeat every period, a quarter period after the first's,
-            # with its own COUNTER
-            hb = dbc.message("HEARTBEAT").frame_id
-            msg = can.Message(arbitration_id=hb, data=bytes([(100 + self.injected) & 0xFF, 0]),
-                              is_extended_id=False)
-            rig.bus.submit(4, msg, rig.t + rig.budget_t // 4)
-            self.injected += 1
-        elif self.kind == "overrun" and k == self.fault_tick:
+
+
+class Overrun(Fault):
+    """Axis 1 stalls 1.2 periods into a tick (a bus hold)."""
+
+    reason = safety.SAFE_OVERRUN
+
+    def strike(self, rig, sup, k: int) -> None:
+        if k == self.fault_tick:
             b = rig.boards[1]
-            b.run_until(rig.t + 5000)  # into the tick, then a 1.2-period bus hold
+            b.run_until(rig.t + 5000)  # into the tick, then the hold
             b.stall(round(1.2 * rig.budget_t))
             self.injected += 1
+
+
+class SecondSupervisor(Fault):
+    """Another supervisor's heartbeat every period, a quarter period after the first's, with
+    its own COUNTER."""
+
+    reason = safety.SAFE_SUPERVISORS
+
+    def strike(self, rig, sup, k: int) -> None:
+        hb = dbc.message("HEARTBEAT").frame_id
+        msg = can.Message(arbitration_id=hb, data=bytes([(100 + self.injected) & 0xFF, 0]),
+                          is_extended_id=False)
+        rig.bus.submit(4, msg, rig.t + rig.budget_t // 4)
+        self.injected += 1
+
+
+FAULTS: dict[str, type[Fault]] = {
+    "supervisor-loss": SupervisorLoss, "stale-state": StaleState, "partial-loss": PartialLoss,
+    "corrupt": Corrupt, "replay": Replay, "flood": Flood, "reboot": Reboot,
+    "overrun": Overrun, "second-supervisor": SecondSupervisor}
+"""The fault scenarios by name (``impctl run NAME``), in the order of the table."""
 
 
 def _status_ticks(rig) -> dict[int, list[tuple[int, dict]]]:
@@ -139,15 +215,11 @@ def run_fault(kind: str, rate_hz: int = DEFAULT_RATE_HZ, seed: int = 0) -> dict:
     if kind not in FAULTS:
         raise ValueError(f"unknown fault {kind!r}: choose from {', '.join(FAULTS)}")
     sc = base_scenario()
-    inj = Injector(kind, rate_hz, seed)
+    inj = FAULTS[kind](rate_hz, seed)
     r = run_rig(sc, rate_hz=rate_hz, fault=inj)
     rig, sup = r.rig, r.supervisor
     ft = inj.fault_tick
-    want = {"supervisor-loss": safety.SAFE_HEARTBEAT, "stale-state": safety.SAFE_STALE,
-            "partial-loss": safety.SAFE_PARTIAL,
-            "flood": safety.SAFE_STALE | safety.SAFE_HEARTBEAT, "reboot": safety.SAFE_BOOT,
-            "overrun": safety.SAFE_OVERRUN,
-            "second-supervisor": safety.SAFE_SUPERVISORS}.get(kind)
+    want = inj.reason
     status = _status_ticks(rig)
     per_axis = {}
     detect_ticks = []

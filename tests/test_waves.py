@@ -210,7 +210,7 @@ def test_can_line_decodes_under_faults(kind: str, tmp_path: Path) -> None:
     box: dict[str, Waves] = {}
     t_from = round(faults.FAULT_AT_S * CLOCK_HZ)
     run = run_rig(faults.base_scenario(), duration_s=faults.FAULT_AT_S + 0.3,
-                  fault=faults.Injector(kind, DEFAULT_RATE_HZ, 0),
+                  fault=faults.FAULTS[kind](DEFAULT_RATE_HZ, 0),
                   on_rig=lambda rig: box.setdefault("w", Waves(rig, t_from, boards=False)))
     box["w"].stop()
     dump = read_vcd(box["w"].write_vcd(tmp_path / f"{kind}.vcd"))

@@ -850,6 +850,8 @@ rx_hb_counted:
         ld (activate), a                ; the committed set takes effect at the next tick
         jp rx_pop
 rx_state:                               ; ---- JOINT_STATE_n, A = n - 1
+        bit 7, c
+        jp nz, rx_pop                   ; a remote frame: not a state, ignored
         ld b, a
         ld a, c
         cp DLC_JOINT_STATE

@@ -18,7 +18,8 @@ def bench(rate_hz: int = DEFAULT_RATE_HZ, seconds: float = 1.0, cores: tuple[str
     (``supervisor.fit_command``)."""
     from dataclasses import replace
 
-    from .supervisor import fit_command, run_rig
+    from .scenario_runner import run_rig
+    from .supervisor import fit_command
 
     sc = figure3()
     sc = replace(sc, command=fit_command(sc.command, rate_hz))

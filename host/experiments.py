@@ -59,7 +59,7 @@ def run(args: RunOptions) -> dict:
     extra: dict = {}
     rig = None
     if args.engine == "rig":
-        from impctl.host.supervisor import run_rig
+        from impctl.host.scenario_runner import run_rig
 
         fw = user_firmware(args.firmware, int(args.rate)) if args.firmware else None
         mirror = open_bus(args.interface, args.channel) if args.interface else None

@@ -22,7 +22,7 @@ from impctl.protocol import dbc
 from impctl.reference import scenarios, spherical
 from impctl.reference.command import ImpedanceCommand, isotropic
 
-from .supervisor import run_rig
+from .scenario_runner import run_rig
 
 FAULT_AT_S = 1.0
 FLOOD_S = 0.5

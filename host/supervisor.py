@@ -1,24 +1,19 @@
 """The supervisor (the PDP-11/44's role): sends impedance commands and heartbeats, senses the
-invader and moves the obstacle field, watches the axes' status, re-arms an axis that rebooted,
-and runs a scenario on the rig."""
+invader and moves the obstacle field, watches the axes' status, re-arms an axis that rebooted.
+A scenario on the rig with it in the loop: :mod:`scenario_runner`."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import can
 import numpy as np
 from impctl.emulator.rig import Rig
 from impctl.firmware import domain, safety
-from impctl.firmware.build import DEFAULT_RATE_HZ, Build
 from impctl.firmware.golden import ParamSet
 from impctl.protocol import dbc
 from impctl.protocol.codec import Encoder, params_from_command
-from impctl.reference import closedloop, spherical
 from impctl.reference.command import ImpedanceCommand, isotropic
-from impctl.reference.plant import Plant, joints_for
-from impctl.reference.scenarios import Scenario
 
 LAG_S = 0.12
 """Seconds a set may stay uncommitted by an axis before the supervisor asks for its sequence
@@ -107,7 +102,7 @@ class Supervisor:
         if not self.commands or cmd is None:
             return
         params = params_from_command(cmd, rate_hz=self.rig.rate_hz)
-        self.sent.setdefault(_unarmed(params), cmd)
+        self.sent.setdefault(unarmed(params), cmd)
         for n, bits in self.safe.items():  # an axis that was armed and reports boot again
             if bits == 0:                   # has rebooted: its commit count starts afresh
                 self._armed.add(n)
@@ -138,80 +133,10 @@ class Supervisor:
         self.last = params
 
 
-def _unarmed(p: ParamSet) -> bytes:
+def unarmed(p: ParamSet) -> bytes:
+    """A set's bytes without FLAG_ARM: the key under which the supervisor remembers what it
+    sent (an armed and an unarmed copy of one command are the same command)."""
     return replace(p, flags=p.flags & ~safety.FLAG_ARM).to_bytes()
-
-
-@dataclass
-class RigRun:
-    traj: closedloop.Trajectory
-    rig: Rig
-    supervisor: Supervisor
-    held: list[ImpedanceCommand | None] = field(default_factory=list)
-    """Per period, the command the axes' law ran on (read from axis 1's set in use; the safe
-    impedance while it held it): what the float twin must follow."""
-
-
-def run_rig(sc: Scenario, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | None = None,
-            core: str = "z80", progress=None, mirror=None,
-            fault: Callable[[Rig, Supervisor, int], None] | None = None,
-            on_period: Callable[[closedloop.Trajectory, Rig], None] | None = None,
-            stop: Callable[[], bool] | None = None,
-            on_rig: Callable[[Rig], None] | None = None,
-            firmware: Build | None = None) -> RigRun:
-    """Run ``sc`` with the emulated boards in the loop; the same bookkeeping as the float twin.
-    ``mirror`` (a python-can bus) receives a copy of every frame as it ends on the wire;
-    ``fault(rig, supervisor, k)`` runs before boot (k = −1) and at the start of every period
-    k (fault injection); ``on_period(traj, rig)`` after every period; the run ends early when
-    ``stop()`` turns true; ``on_rig(rig)`` runs as soon as the rig exists, before it powers up
-    (instruments: waveforms); ``firmware``: the boards' ROM (None: the project's)."""
-    plant = Plant(wall=sc.wall, q=joints_for(sc.start))
-    rig = Rig(plant, rate_hz=rate_hz, core=core, firmware=firmware)
-    if on_rig is not None:
-        on_rig(rig)
-    if mirror is not None:
-        rig.bus.listeners.append(mirror.send)
-    sup = Supervisor(rig)
-    duration = sc.duration_s if duration_s is None else duration_s
-    ticks = round(duration * rate_hz)
-    sense_every = max(1, round(rate_hz / sc.sense_rate_hz))
-    traj = closedloop.Trajectory()
-    held: list[ImpedanceCommand | None] = []
-    sensed = None
-    if fault is not None:
-        fault(rig, sup, -1)
-
-    def command(t: float) -> None:
-        """Sense at time t and send what the tick that starts at t needs."""
-        nonlocal sensed
-        inv = sc.invader.position(t) if sc.invader is not None else None
-        if inv is not None and round(t * rate_hz) % sense_every == 0:
-            sensed = inv
-        sup.period(sc.command_for(t, sensed))
-
-    rig.boot(midway=lambda: command(0.0), each_period=lambda: sup.period(None),
-             until_committed=True)
-    for k in range(ticks):
-        if fault is not None:
-            fault(rig, sup, k)
-        t = k / rate_hz
-        inv = sc.invader.position(t) if sc.invader is not None else None
-        traj.t.append(t)
-        traj.q.append(plant.q.copy())
-        traj.qd.append(plant.qd.copy())
-        traj.x.append(spherical.forward(plant.q))
-        traj.tau.append(rig.torques())
-        traj.invader.append(inv)
-        traj.contact_force.append(plant.external_force(plant.q, plant.qd))
-        rig.step(midway=lambda k=k: command((k + 1) / rate_hz))
-        held.append(_held_command(rig, sup))
-        if on_period is not None:
-            on_period(traj, rig)
-        if progress is not None:
-            progress(k + 1, ticks)
-        if stop is not None and stop():
-            break
-    return RigRun(traj, rig, sup, held)
 
 
 def fit_command(cmd: ImpedanceCommand, rate_hz: int) -> ImpedanceCommand:
@@ -231,15 +156,3 @@ def safe_command() -> ImpedanceCommand:
     damping, gravity compensation."""
     return ImpedanceCommand(x0=np.zeros(3), k=np.zeros((3, 3)), b=isotropic(safety.SAFE_B),
                             gravity_compensation=True)
-
-
-def _held_command(rig: Rig, sup: Supervisor) -> ImpedanceCommand | None:
-    """The command whose set axis 1's law ran on in the period just done (the safe impedance
-    while it held it; None for a set the supervisor did not send)."""
-    board, sym = rig.boards[1], rig.fw.image.symbols
-    if board.read_ram(sym["safe"], 1)[0]:
-        return safe_command()
-    p_u = int.from_bytes(board.read_ram(sym["p_u"], 2), "little")
-    data = board.read_ram(p_u, len(ParamSet().to_bytes()))
-    return sup.sent.get(_unarmed(ParamSet.from_bytes(data)))
-

@@ -141,7 +141,7 @@ def _rig_trial(sc: Scenario, t: Trial, rate_hz: int, core: str) -> closedloop.Tr
     from impctl.firmware.golden import ParamSet
     from impctl.protocol.codec import CommandError, validate
 
-    from .supervisor import run_rig
+    from .scenario_runner import run_rig
 
     try:
         validate(sc.command, rate_hz)

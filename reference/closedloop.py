@@ -39,6 +39,18 @@ class Trajectory:
     invader: list[Array | None] = field(default_factory=list)
     contact_force: list[Array] = field(default_factory=list)
 
+    def record(self, t: float, plant: Plant, tau: Array, invader: Array | None,
+               arm: ArmParams = DEFAULT_ARM) -> None:
+        """One row: the plant's state at time ``t``, the torques acting and the invader (the
+        float loop and the rig's scenario runner record alike)."""
+        self.t.append(t)
+        self.q.append(plant.q.copy())
+        self.qd.append(plant.qd.copy())
+        self.x.append(spherical.forward(plant.q, arm))
+        self.tau.append(tau)
+        self.invader.append(invader)
+        self.contact_force.append(plant.external_force(plant.q, plant.qd))
+
     def arrays(self) -> dict[str, Array]:
         return {
             "t": np.array(self.t),
@@ -165,13 +177,7 @@ def run_float(
         tau_new = saturate_torque(tau_raw, arm)
         lat = np.zeros(3) if ideal else np.broadcast_to(np.asarray(latency, float), (ticks, 3))[k]
         tau = tau_new if ideal else tau_held
-        traj.t.append(t)
-        traj.q.append(plant.q.copy())
-        traj.qd.append(plant.qd.copy())
-        traj.x.append(spherical.forward(plant.q, arm))
-        traj.tau.append(tau)
-        traj.invader.append(inv)
-        traj.contact_force.append(plant.external_force(plant.q, plant.qd))
+        traj.record(t, plant, tau, inv, arm)
         if ideal:
             plant.advance(tau, dt)
         else:

@@ -3,6 +3,7 @@ parameter sets; valid sets commit, everything else is rejected by reason; the fu
 
 import json
 
+import can
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -171,3 +172,16 @@ def test_the_joint_state_interrupt_addresses_its_tables_within_one_page():
     for name, size in (("js_tick", 3), ("rx_age", 3), ("rx_pos", 6)):
         assert FW.symbol(name) >> 8 == (FW.symbol(name) + size - 1) >> 8 == \
             FW.symbol("js_tick") >> 8, name
+
+
+def test_a_remote_frame_on_a_joint_state_identifier_is_ignored_not_refused():
+    # (the fuzzer found it: the receive interrupt counted it as a bad state, which the golden
+    # model, protocol.codec.joint_state_taken's caller, does not)
+    fz = Fuzzer(seed=0)
+    for n in (2, 3):
+        fid = dbc.families()["JOINT_STATE"][n].frame_id
+        for dlc in (0, 1, 4, 8):
+            fz._deliver(can.Message(arbitration_id=fid, is_remote_frame=True, dlc=dlc,
+                                    is_extended_id=False))
+    assert fz.board.read_ram(FW.symbol("js_bad"), 1)[0] == 0
+    assert list(fz.board.read_ram(FW.symbol("js_tick"), 3)) == [0, 0, 0]

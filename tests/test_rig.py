@@ -1,7 +1,7 @@
 """The lockstep rig: three axis boards, the bus and the plant."""
 
 import numpy as np
-from impctl.host.supervisor import run_rig
+from impctl.host.scenario_runner import run_rig
 from impctl.reference import scenarios
 
 

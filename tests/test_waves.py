@@ -20,7 +20,7 @@ from impctl.emulator.waves import Waves
 from impctl.firmware import hardware as hw
 from impctl.firmware.build import DEFAULT_RATE_HZ
 from impctl.firmware.timing import tstates
-from impctl.host.supervisor import run_rig
+from impctl.host.scenario_runner import run_rig
 from impctl.reference import scenarios
 from vcd.reader import TokenKind, tokenize
 

@@ -10,6 +10,7 @@ import can
 from impctl.firmware import golden
 from impctl.firmware import hardware as hw
 from impctl.firmware.build import Build
+from impctl.protocol.dbc import AXES
 
 from .board import Board, BoardConfig
 
@@ -247,7 +248,7 @@ class BoardsOnBus:
         self.period_t = int(period_t or self.budget_t)
         self.bus = BusModel(clock_hz, bitrate)
         self.boards: dict[int, Board] = {}
-        for node in (1, 2, 3):
+        for node in AXES:
             cfg = BoardConfig(node_id=node, clock_hz=clock_hz, rate_hz=clock_hz / self.period_t,
                               core=core, bitrate=bitrate, watchdog_resets=watchdog_resets)
             b = Board(fw.rom, cfg)
@@ -400,7 +401,7 @@ class BoardsOnBus:
 
     # -- memory and inputs -----------------------------------------------------------------
     def poke(self, name: str, data: bytes, offset: int = 0,
-             nodes: tuple[int, ...] = (1, 2, 3)) -> None:
+             nodes: tuple[int, ...] = AXES) -> None:
         for n in nodes:
             self.boards[n].core.write_block(self.sym[name] + offset, data)
 
@@ -423,7 +424,7 @@ class BoardsOnBus:
             self.poke("safe", bytes(1))
 
     def set_encoders(self, counts: tuple[int, int, int]) -> None:
-        for n, c in zip((1, 2, 3), counts, strict=True):
+        for n, c in zip(AXES, counts, strict=True):
             self.boards[n].encoder = c & 0xFFFF
 
     def busy(self) -> bool:
@@ -456,7 +457,7 @@ class BoardsOnBus:
         else:
             raise RuntimeError("the boards did not come to rest between ticks")
         dqs, prevs = _per_axis(dq), _per_axis(prev)
-        for n in (1, 2, 3):
+        for n in AXES:
             self.poke("last_pos", _u16(counts[n - 1] - dqs[n - 1]), nodes=(n,))
             self.poke("prev_counts", _u16(prevs[n - 1]), nodes=(n,))
         if params is not None:
@@ -478,4 +479,4 @@ class BoardsOnBus:
             self.run_until(min(limit, self.t + step))
         if any(b.overruns != overruns[n] for n, b in self.boards.items()):
             raise RuntimeError("the tick overran its period: give the boards a longer period_t")
-        return tuple(self.boards[n].dac for n in (1, 2, 3))
+        return tuple(self.boards[n].dac for n in AXES)

@@ -10,7 +10,6 @@ python-can's writer, and optionally onto a python-can bus for monitors.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,7 +17,10 @@ from pathlib import Path
 import can
 import numpy as np
 from impctl.firmware.build import DEFAULT_RATE_HZ, Build, cached
+from impctl.firmware.formats import FORMATS, to_q
+from impctl.firmware.hardware import CLOCK_HZ
 from impctl.protocol.bustiming import frame_bits
+from impctl.protocol.dbc import AXES
 from impctl.reference.params import DEFAULT_ARM, ArmParams
 from impctl.reference.plant import Plant
 
@@ -85,10 +87,11 @@ class BusModel:
 
 
 def to_counts(q: np.ndarray) -> tuple[int, int, int]:
-    """Encoder counts of the joint vector: binary angles and 2^-14 m extension."""
-    th = round(q[0] / (2 * math.pi) * 65536) & 0xFFFF
-    ph = round(q[1] / (2 * math.pi) * 65536) & 0xFFFF
-    return th, ph, max(0, min(0xFFFF, round(q[2] * 2**14)))
+    """Encoder counts of the joint vector (firmware.formats: binary angles, which wrap, and the
+    extension, which saturates)."""
+    th = round(q[0] / FORMATS["theta"].scale) & 0xFFFF
+    ph = round(q[1] / FORMATS["phi"].scale) & 0xFFFF
+    return th, ph, to_q("r", q[2])
 
 
 @dataclass
@@ -96,7 +99,7 @@ class Rig:
     plant: Plant
     rate_hz: int = DEFAULT_RATE_HZ
     core: str = "z80"
-    clock_hz: int = 2_000_000
+    clock_hz: int = CLOCK_HZ
     bitrate: int = 1_000_000
     slice_t: int = 1000
     arm: ArmParams = DEFAULT_ARM
@@ -112,7 +115,7 @@ class Rig:
         self.budget_t = round(self.clock_hz / self.rate_hz)
         self.bus = BusModel(self.clock_hz, self.bitrate)
         self.boards = {}
-        for node in (1, 2, 3):
+        for node in AXES:
             b = Board(fw.rom, BoardConfig(node_id=node, clock_hz=self.clock_hz,
                                           rate_hz=self.rate_hz, core=self.core,
                                           bitrate=self.bitrate))
@@ -124,12 +127,12 @@ class Rig:
         self.t0 = self.budget_t
 
     def _sample_encoders(self) -> None:
-        for node, count in zip((1, 2, 3), to_counts(self.plant.q), strict=True):
+        for node, count in zip(AXES, to_counts(self.plant.q), strict=True):
             self.boards[node].encoder = count
 
     def torques(self) -> np.ndarray:
         lims = np.asarray(self.arm.torque_limits)
-        dac = np.array([self.boards[n].dac for n in (1, 2, 3)], float)
+        dac = np.array([self.boards[n].dac for n in AXES], float)
         return (dac - 2048.0) * lims / 2048.0
 
     def send(self, frames: list[can.Message]) -> None:
@@ -168,7 +171,7 @@ class Rig:
         """The boards (and the bus between them) in slices to ``t_end``, the plant held still."""
         while self.t < t_end:
             nxt = min(t_end, self.t + self.slice_t)
-            for node in (1, 2, 3):
+            for node in AXES:
                 self.boards[node].run_until(nxt)
             self.t = nxt
 
@@ -185,7 +188,7 @@ class Rig:
                 midway = None
             nxt = min(t_end, self.t + self.slice_t)
             tau = self.torques()
-            for node in (1, 2, 3):
+            for node in AXES:
                 self.boards[node].run_until(nxt)
             self.plant.advance(tau, (nxt - self.t) / self.clock_hz)
             self._sample_encoders()
@@ -207,7 +210,7 @@ class Rig:
         none (the old torque held all period). Period k of the run starts after the boot
         period."""
         out = np.ones((ticks, 3))
-        for col, node in enumerate((1, 2, 3)):
+        for col, node in enumerate(AXES):
             for t, _ in self.boards[node].dac_history:
                 k, rem = divmod(t - self.t0, self.budget_t)
                 if 0 <= k < ticks:

@@ -8,6 +8,7 @@ from itertools import pairwise
 from pathlib import Path
 
 from impctl.protocol import dbc
+from impctl.protocol.paramset import field_offsets
 
 from . import hardware
 
@@ -46,9 +47,7 @@ def param_constants() -> dict[str, int]:
     for k, rec in enumerate(PARAM_RECORDS):
         if dbc.message(f"CMD_{rec}").frame_id != base + k:
             raise ValueError(f"CMD_{rec} must have identifier {base + k:#x}")
-    fields = {"P_X0": 0, "P_KD": 6, "P_KO": 12, "P_B": 18, "P_ELIM": 20, "P_FLAGS": 22,
-              "P_FORCE": 24, "P_O0C": 30, "P_O0I": 36, "P_O0G": 38, "P_O1C": 42,
-              "P_O1I": 48, "P_O1G": 50, "P_RL": 54, "P_TL": 56}
+    fields = {f"P_{name}": ofs for name, ofs in field_offsets().items()}
     return {"ID_CMD_BASE": base, "N_CMD_RECORDS": len(PARAM_RECORDS),
             "K_OBS0_P": PARAM_RECORDS.index("OBS0_P"), "K_OBS1_P": PARAM_RECORDS.index("OBS1_P"),
             "RX_MASK_FULL": (1 << len(PARAM_RECORDS)) - 1,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from impctl.protocol.dbc import AXES
 from impctl.protocol.paramset import (  # noqa: F401  (the record contract, re-exported)
     FLAG_GRAVITY,
     FLAG_OBS0,
@@ -328,7 +329,7 @@ def tick(axis: int, inp: TickInputs, p: ParamSet, c: AxisConstants,
     t = TickTrace()
     r = geometry(inp, c, t)
     t.e = clamped_error(t.x, p)
-    parts = {n: partial(n, t.x, p, c) for n in (1, 2, 3)}
+    parts = {n: partial(n, t.x, p, c) for n in AXES}
     if partials:
         parts.update({n: v for n, v in partials.items() if n != axis})
     t.part = list(parts[axis])

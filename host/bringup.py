@@ -11,6 +11,7 @@ from impctl.emulator.board import Board, BoardConfig
 from impctl.emulator.bus_link import BusLink
 from impctl.emulator.profiler import Profiler
 from impctl.firmware.build import build, build_source
+from impctl.firmware.hardware import CLOCK_HZ
 from impctl.protocol import dbc
 
 
@@ -50,7 +51,7 @@ def busy_summary(busy: list[int]) -> dict[str, int]:
 
 
 def run_board(ticks: int, rate_hz: float, core: str, node_id: int = 1,
-              ping_every: int = 100, clock_hz: int = 2_000_000) -> dict:
+              ping_every: int = 100, clock_hz: int = CLOCK_HZ) -> dict:
     """Run the bring-up firmware for ``ticks`` control ticks on an in-process virtual bus,
     with a tester node that pings the board every ``ping_every`` ticks."""
     fw = build("bringup")

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 from impctl.emulator import cores as _cores
 from impctl.firmware.build import DEFAULT_RATE_HZ
+from impctl.firmware.hardware import CLOCK_HZ
 
 from .buses import INTERFACES
 
@@ -511,7 +512,7 @@ def build_parser() -> argparse.ArgumentParser:
     bd.add_argument("--rate", type=positive(float, "--rate", 0, 20_000), default=200.0,
                     help="control rate, Hz")
     bd.add_argument("--clock", type=positive(int, "--clock", 100_000, 50_000_000),
-                    default=2_000_000, help="CPU clock, Hz")
+                    default=CLOCK_HZ, help="CPU clock, Hz (default: the board's)")
     bd.add_argument("--core", choices=CORES, default="z80")
     bd.add_argument("--node", type=positive(int, "--node", 0, 3), default=1,
                     help="node-ID jumper setting (1..3)")

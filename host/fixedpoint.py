@@ -15,6 +15,7 @@ from impctl.firmware import hardware as hw
 from impctl.firmware.build import DEFAULT_RATE_HZ, Build, cached
 from impctl.protocol import dbc
 from impctl.protocol.codec import Encoder
+from impctl.protocol.dbc import AXES
 from impctl.reference.axis_law import HillSpec, axis_torque
 from impctl.reference.params import DEFAULT_ARM
 
@@ -55,7 +56,7 @@ def _accuracy_chunk(item: tuple[int, int, int, int, str, int]) -> tuple[int, lis
     harness = _harnesses.get((rate_hz, core))
     if harness is None:
         fw = cached("axis", rate_hz)
-        harness = _harnesses[(rate_hz, core)] = {a: AxisHarness(fw, a, core) for a in (1, 2, 3)}
+        harness = _harnesses[(rate_hz, core)] = {a: AxisHarness(fw, a, core) for a in AXES}
     c = golden.AxisConstants(rate_hz=rate_hz)
     rng = np.random.default_rng([seed, j])
     errs: list[list[float]] = [[], [], []]
@@ -64,7 +65,7 @@ def _accuracy_chunk(item: tuple[int, int, int, int, str, int]) -> tuple[int, lis
         s = domain.draw(rng, edge=((j * chunk + k) % 10 == 0))
         counts = (s.inp.th, s.inp.ph, s.inp.rho)
         for a, h in harness.items():
-            dac = h.tick(s.inp, s.params, {m: counts[m - 1] for m in (1, 2, 3) if m != a})
+            dac = h.tick(s.inp, s.params, {m: counts[m - 1] for m in AXES if m != a})
             g = golden.tick(a, s.inp, s.params, c)
             if dac != g.dac:
                 mismatches += 1
@@ -94,10 +95,10 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
     mismatches = 0
     for m, e in results:
         mismatches += m
-        for a in (1, 2, 3):
+        for a in AXES:
             errs[a].extend(e[a - 1])
     axes = []
-    for n in (1, 2, 3):
+    for n in AXES:
         e = np.array(errs[n])
         lsb = DEFAULT_ARM.torque_limits[n - 1] / 2048
         axes.append({"axis": n, "max_err_lsb": float(e.max()),
@@ -296,7 +297,7 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
         if rec is not None:
             recorded[wl] = rec
         axes = []
-        for n in (1, 2, 3):
+        for n in AXES:
             a, r = run[n], at_rate[n]
             worst = max(a["busy"], default=0)
             fits = r["overruns"] == 0 and r["ticks_overrun"] == 0 and worst <= budget

@@ -30,6 +30,7 @@ from impctl.protocol.codec import (
     joint_state_taken,
     params_from_command,
 )
+from impctl.protocol.dbc import AXES
 from impctl.reference.scenarios import contact, figure3
 
 from . import campaign
@@ -252,7 +253,7 @@ class Fuzzer:
         ticks = rd(sym["js_tick"], 3)
         pos = {n: int.from_bytes(rd(sym["rx_pos"] + 2 * (n - 1), 2), "little")
                for n in self.js_pos if n != self.node}
-        if refused != self.js_refused or list(ticks) != [self.js_tick[n] for n in (1, 2, 3)] \
+        if refused != self.js_refused or list(ticks) != [self.js_tick[n] for n in AXES] \
                 or any(pos[n] != self.js_pos[n] for n in pos):
             self.stats["mismatches_vs_golden"] += 1
         self.js_refused = 0

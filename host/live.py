@@ -25,6 +25,7 @@ from impctl.firmware.build import DEFAULT_RATE_HZ
 from impctl.firmware.formats import from_q
 from impctl.protocol import dbc
 from impctl.protocol.codec import Encoder, params_from_command
+from impctl.protocol.dbc import AXES
 from impctl.reference import spherical
 from impctl.reference.command import ImpedanceCommand, isotropic
 from impctl.reference.plant import Plant, joints_for
@@ -344,7 +345,7 @@ def send_confirmed(bus: can.BusABC, cmd: ImpedanceCommand, seq: int | None = Non
                 replies[n] = AxisReply(n, ours, mine, None if ours else "seq")
             elif moved:
                 replies[n] = AxisReply(n, False, r["last_seq"], moved[-1])
-    for n in (1, 2, 3):
+    for n in AXES:
         if n not in replies:
             seen = now.get(n) or before.get(n)
             replies[n] = AxisReply(n, False, None if seen is None else seen["last_seq"],
@@ -372,7 +373,7 @@ class AxisView:
 class Monitor:
     """Latest decoded state of each axis, from the frames seen."""
 
-    axes: dict[int, AxisView] = field(default_factory=lambda: {n: AxisView() for n in (1, 2, 3)})
+    axes: dict[int, AxisView] = field(default_factory=lambda: {n: AxisView() for n in AXES})
     commits_seen: int = 0
     frames: int = 0
     rig_periods: int | None = None
@@ -424,7 +425,7 @@ class Monitor:
             self.rig_periods, self.rig_late = int(st["PERIODS"]), int(st["LATE"])
 
     def end_point(self) -> list[float] | None:
-        q = [self.axes[n].position for n in (1, 2, 3)]
+        q = [self.axes[n].position for n in AXES]
         if any(v is None for v in q):
             return None
         return spherical.forward(np.array(q, float)).tolist()

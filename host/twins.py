@@ -9,6 +9,7 @@ import numpy as np
 from impctl.emulator.rig import to_counts
 from impctl.firmware import golden
 from impctl.protocol.codec import params_from_command
+from impctl.protocol.dbc import AXES
 from impctl.reference.command import ImpedanceCommand
 from impctl.reference.params import DEFAULT_ARM, ArmParams
 
@@ -32,7 +33,7 @@ class GoldenLaw:
         self._last = counts
         params = params_from_command(command)
         out = []
-        for n in (1, 2, 3):
+        for n in AXES:
             dq = golden.s16(counts[n - 1] - last[n - 1])
             inp = golden.TickInputs(counts[0], counts[1], counts[2], dq, self._prev[n - 1])
             self._prev[n - 1] = golden.tick(n, inp, params, self.c).counts

@@ -1,11 +1,13 @@
 """Impedance commands on the wire, in physical units at the edge.
 
 An :class:`~impctl.reference.command.ImpedanceCommand` becomes ten CMD_* records and a COMMIT,
-each 8 bytes: three signals (or SEQ) encoded by cantools from the DBC, an E2E alive counter in
-byte 6 and a CRC-8 in byte 7, AUTOSAR E2E profile 1 style (CRC-8-SAE J1850 over the two bytes
-of the data ID = the CAN identifier, then bytes 0–6). Values are checked against the limits the
-firmware is designed for before anything is encoded; a bad value raises :class:`CommandError`
-naming the field.
+each 8 bytes: three s16 counts (or SEQ …) at the DBC's scales (its factors, read through
+:func:`dbc.lsb`: the quantisation rule of each field — floor for K, nearest for the rest — is
+the codec's, so it writes the counts itself and cantools decodes them), an E2E alive counter
+in byte 6 and a CRC-8 in byte 7, AUTOSAR E2E profile 1 style (CRC-8-SAE J1850 over the two
+bytes of the data ID = the CAN identifier, then bytes 0–6). Values are checked against the
+limits the firmware is designed for before anything is encoded; a bad value raises
+:class:`CommandError` naming the field.
 """
 
 from __future__ import annotations
@@ -22,6 +24,10 @@ from . import dbc, limits, paramset
 from .limits import DEFAULT_RATE_HZ
 
 ALIVE_MOD = 15  # profile 1: the counter runs 0..14
+X_LSB = dbc.lsb("CMD_X0", "X")  # m: equilibrium, obstacle centres, error clamp
+K_LSB = dbc.lsb("CMD_K_DIAG", "K11")  # N/m
+B_LSB = dbc.lsb("CMD_DAMP", "B")  # N·s/m
+F_LSB = dbc.lsb("CMD_FORCE", "FX")  # N
 
 
 class CommandError(ValueError):
@@ -100,16 +106,16 @@ def params_from_command(cmd: ImpedanceCommand, rate_limit: int = 4095,
                         rate_hz: int = DEFAULT_RATE_HZ) -> paramset.ParamSet:
     """The parameter set (counts) the axes built for ``rate_hz`` will hold for this command."""
     validate(cmd, rate_hz)
-    q14 = [max(-32768, min(32767, round(v * 2**14))) for v in cmd.x0]
+    q14 = [max(-32768, min(32767, round(v / X_LSB))) for v in cmd.x0]
     k = np.asarray(cmd.k, float)
-    kq = [int(math.floor(abs(v) * 16) * math.copysign(1, v)) for v in
+    kq = [int(math.floor(abs(v) / K_LSB) * math.copysign(1, v)) for v in
           (k[0, 0], k[1, 1], k[2, 2], k[0, 1], k[0, 2], k[1, 2])]
     b = _isotropic(cmd.b)
     f = np.asarray(cmd.force, float) + b * np.asarray(cmd.v0, float)
     p = paramset.ParamSet(
-        x0=tuple(q14), k_diag=tuple(kq[:3]), k_off=tuple(kq[3:]), b=round(b * 128),
-        elim=min(2047, round((cmd.error_limit or limits.ELIM_MAX) * 2**14)),
-        force=tuple(round(v * 128) for v in f), rate_limit=rate_limit,
+        x0=tuple(q14), k_diag=tuple(kq[:3]), k_off=tuple(kq[3:]), b=round(b / B_LSB),
+        elim=min(2047, round((cmd.error_limit or limits.ELIM_MAX) / X_LSB)),
+        force=tuple(round(v / F_LSB) for v in f), rate_limit=rate_limit,
         torque_limit=torque_limit,
     )
     flags = paramset.FLAG_GRAVITY if cmd.gravity_compensation else 0
@@ -117,7 +123,7 @@ def params_from_command(cmd: ImpedanceCommand, rate_limit: int = 4095,
     cs, iotas, gains = [(0, 0, 0), (0, 0, 0)], [limits.hill_counts(limits.HILL_R[1], 0)[0]] * 2, \
         [0, 0]
     for i, ob in enumerate(cmd.obstacles):
-        cs[i] = tuple(max(-32768, min(32767, round(v * 2**14))) for v in ob.centre)
+        cs[i] = tuple(max(-32768, min(32767, round(v / X_LSB))) for v in ob.centre)
         iotas[i], gains[i] = limits.hill_counts(ob.radius, ob.peak_force)
         flags |= paramset.FLAG_OBS0 << i
     p.obs_c, p.obs_iota, p.obs_gain, p.flags = (cs[0], cs[1]), tuple(iotas), tuple(gains), flags

@@ -22,6 +22,12 @@ def message(name: str) -> Message:
     return database().get_message_by_name(name)
 
 
+def lsb(message_name: str, signal: str) -> float:
+    """The physical value of one count of a signal (its DBC factor): the one place a wire
+    scale is written."""
+    return float(message(message_name).get_signal_by_name(signal).scale)
+
+
 def families() -> dict[str, dict[int, Message]]:
     """Per-node messages grouped by name stem: ``{"JOINT_STATE": {1: msg, 2: msg, 3: msg}}``."""
     out: dict[str, dict[int, Message]] = {}

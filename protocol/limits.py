@@ -13,6 +13,8 @@ from pathlib import Path
 
 from impctl.reference.impedance import OBSTACLE_PEAK_RATIO
 
+from . import dbc
+
 DEFAULT_RATE_HZ = 50
 """The control rate firmware is built for unless told otherwise: the highest at which the
 worst-case tick fits (`impctl cycles`)."""
@@ -75,7 +77,8 @@ def render_limits(rate_hz: int = DEFAULT_RATE_HZ) -> RenderLimits:
 
 def hill_counts(radius: float, peak: float) -> tuple[int, int]:
     """(ι, gain) counts for a hill of radius R (m) and peak force (N): gain = 6A/R²."""
-    iota = int(round(64.0 / radius**2))
-    r_eff = 1.0 / math.sqrt(iota / 64.0)
+    iota_lsb, gain_lsb = dbc.lsb("CMD_OBS0_P", "IOTA"), dbc.lsb("CMD_OBS0_P", "GAIN")
+    iota = int(round(1.0 / radius**2 / iota_lsb))
+    r_eff = 1.0 / math.sqrt(iota * iota_lsb)
     height = peak * r_eff / OBSTACLE_PEAK_RATIO
-    return iota, int(round(6.0 * height / r_eff**2 * 4))
+    return iota, int(round(6.0 * height / r_eff**2 / gain_lsb))

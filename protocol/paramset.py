@@ -18,6 +18,18 @@ def s16(v: int) -> int:
 PARAM_RECORDS = ("X0", "K_DIAG", "K_OFF", "DAMP", "FORCE", "OBS0_C", "OBS0_P", "OBS1_C",
                  "OBS1_P", "LIMITS")
 FLAG_GRAVITY, FLAG_OBS0, FLAG_OBS1 = 1, 2, 4
+RECORD_FIELDS: tuple[tuple[str, ...], ...] = (
+    ("X0",), ("KD",), ("KO",), ("B", "ELIM", "FLAGS"), ("FORCE",), ("O0C",), ("O0I", "O0G"),
+    ("O1C",), ("O1I", "O1G"), ("RL", "TL"))
+"""What each record holds, by the firmware's names (PARAM_RECORDS order): one name for a record
+of three values, else one per s16 (a record's unused last slot unnamed)."""
+
+
+def field_offsets() -> dict[str, int]:
+    """The byte offset of each field in a stored set (the firmware's ``P_<name>``): record k at
+    6 k, its values 2 bytes apart."""
+    return {name: 6 * k + 2 * i for k, names in enumerate(RECORD_FIELDS)
+            for i, name in enumerate(names)}
 
 
 @dataclass

@@ -102,3 +102,28 @@ def test_malformed_frames_are_refused():
         check(can.Message(arbitration_id=0x200, data=bytes(3), is_extended_id=False))
     with pytest.raises(FrameError, match="not a command"):
         check(can.Message(arbitration_id=0x7E0, data=bytes(1), is_extended_id=False))
+
+
+def test_every_field_lies_where_the_firmware_reads_it():
+    # P_<name> (protocol.paramset.field_offsets, generated into impctl.inc) against ParamSet
+    from impctl.protocol.paramset import RECORD_FIELDS, ParamSet, field_offsets
+
+    ofs = field_offsets()
+    p = ParamSet(x0=(1, 2, 3), k_diag=(4, 5, 6), k_off=(7, 8, 9), b=10, elim=11, flags=12,
+                 force=(13, 14, 15), obs_c=((16, 17, 18), (19, 20, 21)), obs_iota=(22, 23),
+                 obs_gain=(24, 25), rate_limit=26, torque_limit=27)
+    data = p.to_bytes()
+
+    def at(name: str, i: int = 0) -> int:
+        return int.from_bytes(data[ofs[name] + 2 * i:ofs[name] + 2 * i + 2], "little")
+
+    assert [at("X0", i) for i in range(3)] == [1, 2, 3]
+    assert [at("KD", i) for i in range(3)] == [4, 5, 6]
+    assert [at("KO", i) for i in range(3)] == [7, 8, 9]
+    assert (at("B"), at("ELIM"), at("FLAGS")) == (10, 11, 12)
+    assert [at("FORCE", i) for i in range(3)] == [13, 14, 15]
+    assert [at("O0C", i) for i in range(3)] + [at("O1C", i) for i in range(3)] == \
+        [16, 17, 18, 19, 20, 21]
+    assert (at("O0I"), at("O1I"), at("O0G"), at("O1G")) == (22, 23, 24, 25)
+    assert (at("RL"), at("TL")) == (26, 27)
+    assert len(ofs) == sum(len(r) for r in RECORD_FIELDS)

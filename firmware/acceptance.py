@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass, field
 
 from crccheck.crc import Crc8SaeJ1850
-from impctl.protocol.codec import ALIVE_MOD, crc8
+from impctl.protocol.codec import ALIVE_MOD, B_LSB, F_LSB, K_LSB, X_LSB, crc8
 
 from . import domain
 from .build import DEFAULT_RATE_HZ
@@ -55,11 +55,11 @@ def limits(rate_hz: int = DEFAULT_RATE_HZ) -> dict[str, int]:
     (:func:`impctl.firmware.domain.render_limits`)."""
     render = domain.render_limits(rate_hz)
     return {
-        "K_ROW": round(render.k_max * 16),  # Σ|k_ij| of a row, 2^-4 N/m
-        "B_MIN": math.ceil(render.b_min * 128),
-        "B": round(render.b_max * 128),
-        "ELIM": min(2047, round(domain.ELIM_MAX * 2**14)),
-        "F": round(domain.F_MAX * 128),
+        "K_ROW": round(render.k_max / K_LSB),  # Σ|k_ij| of a row
+        "B_MIN": math.ceil(render.b_min / B_LSB),
+        "B": round(render.b_max / B_LSB),
+        "ELIM": min(2047, round(domain.ELIM_MAX / X_LSB)),
+        "F": round(domain.F_MAX / F_LSB),
         "IOTA_MIN": domain.hill_counts(domain.HILL_R[1], 0.0)[0],
         "IOTA_MAX": domain.hill_counts(domain.HILL_R[0], 0.0)[0],
         "GAIN": domain.hill_counts(domain.HILL_R[0], domain.HILL_PEAK_MAX)[1],

@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from impctl.protocol.codec import K_LSB
 from impctl.protocol.limits import (  # noqa: F401  (the operating domain, re-exported)
     B_MAX,
     DEFAULT_RATE_HZ,
@@ -35,7 +36,7 @@ def fit_to(p: golden.ParamSet, lim: RenderLimits) -> golden.ParamSet:
     (k11, k22, k33), (k12, k13, k23) = p.k_diag, p.k_off
     rows = (abs(k11) + abs(k12) + abs(k13), abs(k12) + abs(k22) + abs(k23),
             abs(k13) + abs(k23) + abs(k33))
-    top = math.floor(lim.k_max * 16)
+    top = math.floor(lim.k_max / K_LSB)
     if max(rows) > top:
         f = top / max(rows)
         p.k_diag = tuple(int(v * f) for v in p.k_diag)
@@ -85,7 +86,7 @@ def draw(rng: np.random.Generator, edge: bool = False) -> Sample:
     kmat = row * sign
     kmat[np.diag_indices(3)] = np.abs(kmat[np.diag_indices(3)])
     kmat *= K_MAX / np.max(np.sum(np.abs(kmat), axis=1)) * (1.0 if edge else rng.uniform(0, 1))
-    kc = np.floor(np.abs(kmat) * 16) * np.sign(kmat)  # round toward zero: row sums stay ≤ K_MAX
+    kc = np.floor(np.abs(kmat) / K_LSB) * np.sign(kmat)  # toward zero: row sums stay ≤ K_MAX
     p.k_diag = tuple(int(kc[i, i]) for i in range(3))
     p.k_off = (int(kc[0, 1]), int(kc[0, 2]), int(kc[1, 2]))
     p.b = int(rng.uniform(0, B_MAX) * 128)

@@ -53,6 +53,8 @@ _BLOCK_ENDS = {"endm", "endr"}
 _MAX_DEPTH = 16
 _INDEXED = re.compile(r"^(ix|iy)\s*([+-].*)?$", re.IGNORECASE)
 _LABEL = re.compile(r"^([A-Za-z_.][A-Za-z0-9_.]*)\s*(:?)")
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+"""A macro parameter or LOCAL name."""
 
 
 class AsmError(Exception):
@@ -254,7 +256,9 @@ class Assembler:
 
     @staticmethod
     def _head(line: Line) -> tuple[str | None, str, str]:
-        """(label, first word lower-cased, the rest) of a line, without checking the word."""
+        """(label, first word as written, the rest) of a line, the word not checked: a name
+        is a label when it ends in ':' or stands in column 0 and is no instruction or
+        directive (but ``name MACRO``)."""
         text = strip_comment(line.text).rstrip()
         m = _LABEL.match(text.lstrip())
         label = None
@@ -262,19 +266,19 @@ class Assembler:
         if m and (m.group(2) or not text[:1].isspace()):
             label, body = m.group(1), text.lstrip()[m.end():].strip()
         parts = body.split(None, 1)
-        word = parts[0].lower() if parts else ""
-        if label and not m.group(2) and word != "macro" and \
+        word = parts[0] if parts else ""
+        if label and not m.group(2) and word.lower() != "macro" and \
                 label.lower() in (_MNEMONICS.keys() | _DIRECTIVES | _BLOCKS | _BLOCK_ENDS):
             # a mnemonic in column 0 ("nop", "endm"), not a label
             parts = text.split(None, 1)
-            label, word = None, parts[0].lower()
+            label, word = None, parts[0]
         return label, word, parts[1] if len(parts) > 1 else ""
 
     def _block(self, lines: list[Line], i: int) -> tuple[list[Line], int]:
         """The body of the MACRO or REPT opened at ``lines[i]`` and the index after its end."""
         depth, j = 1, i + 1
         while j < len(lines):
-            _, word, _ = self._head(lines[j])
+            word = self._head(lines[j])[1].lower()
             depth += word in _BLOCKS
             depth -= word in _BLOCK_ENDS
             if depth == 0:
@@ -298,6 +302,7 @@ class Assembler:
         while i < len(lines):
             line = lines[i]
             label, word, rest = self._head(line)
+            word = word.lower()
             try:
                 if word == "macro":
                     body, i = self._block(lines, i)
@@ -354,7 +359,7 @@ class Assembler:
             raise ExprError(f"macro '{name}' is defined twice")
         params = tuple(p.strip() for p in split_args(rest)) if rest.strip() else ()
         for p in params:
-            if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", p):
+            if not _NAME.fullmatch(p):
                 raise ExprError(f"macro parameter '{p}' is not a name")
             if p.lower() in _MNEMONICS or p.lower() in _REGS or p.lower() in _CONDS or \
                     p.lower() in _DIRECTIVES:
@@ -392,9 +397,9 @@ class Assembler:
         lines: list[Line] = []
         for b in body:
             _, word, rest = self._head(b)
-            if word == "local":
+            if word.lower() == "local":
                 for name in split_args(rest):
-                    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name.strip()):
+                    if not _NAME.fullmatch(name.strip()):
                         raise AsmError([f"{b.where()}: LOCAL name '{name}' is not a name"])
                     subst[name.strip().lower()] = f"{name.strip()}._{self._expansions}"
                 continue
@@ -415,24 +420,15 @@ class Assembler:
         return here / name
 
     def _parse(self, line: Line) -> Statement | None:
-        text = strip_comment(line.text).rstrip()
-        if not text.strip():
+        if not strip_comment(line.text).strip():
             return None
-        label = None
-        body = text
-        m = _LABEL.match(text.lstrip())
-        if m and (m.group(2) or (not text[0].isspace() and m.group(1).lower() not in
-                                 _MNEMONICS and m.group(1).lower() not in _DIRECTIVES)):
-            label = m.group(1)
-            body = text.lstrip()[m.end():]
-        body = body.strip()
-        if not body:
+        label, word, rest = self._head(line)
+        if not word:
             return Statement(line, label, None, [])
-        parts = body.split(None, 1)
-        op = parts[0].lower()
-        args = split_args(parts[1]) if len(parts) > 1 else []
+        op = word.lower()
+        args = split_args(rest) if rest else []
         if op not in _MNEMONICS and op not in _DIRECTIVES:
-            raise ExprError(f"unknown instruction, directive or macro '{parts[0]}'")
+            raise ExprError(f"unknown instruction, directive or macro '{word}'")
         if op == "equ" and label is None:
             raise ExprError("EQU needs a name")
         return Statement(line, label, op, args)

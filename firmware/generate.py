@@ -8,6 +8,7 @@ from itertools import pairwise
 from pathlib import Path
 
 from impctl.protocol import dbc
+from impctl.protocol.codec import crc8
 from impctl.protocol.paramset import field_offsets
 
 from . import hardware
@@ -221,20 +222,12 @@ def _sin_interp_lines() -> list[str]:
     return lines
 
 
-def crc8_register(data: bytes, table: list[int] | None = None) -> int:
-    """The CRC-8 SAE J1850 register (init FFh, not yet closed by the xorout) after ``data``."""
-    table = table or crc8_table()
-    reg = 0xFF
-    for b in data:
-        reg = table[reg ^ b]
-    return reg
-
-
 def crc_id_registers() -> list[int]:
     """The CRC-8 register after each checked frame's identifier (id lo, id hi): JOINT_STATE_1..3,
-    then PARTIAL_1..3 -- the start of their E2E checks, so an axis skips those two bytes."""
+    then PARTIAL_1..3 -- the start of their E2E checks, so an axis skips those two bytes (the
+    codec's CRC of the identifier alone, before its xorout)."""
     fams = dbc.families()
-    return [crc8_register(bytes([m.frame_id & 0xFF, m.frame_id >> 8]))
+    return [crc8(m.frame_id, b"") ^ 0xFF
             for fam in ("JOINT_STATE", "PARTIAL") for _, m in sorted(fams[fam].items())]
 
 

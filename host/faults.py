@@ -48,6 +48,8 @@ class Fault:
     rate_hz: int
     seed: int = 0
     reason: ClassVar[int | None] = None
+    safe_torque_held: ClassVar[bool] = True
+    """Every axis's torque stays within the safe limit once it reports the fault."""
     active: bool = False
 
     def __post_init__(self) -> None:
@@ -155,6 +157,7 @@ class Reboot(Fault):
     """Axis 2 resets (a brown-out) and boots again."""
 
     reason = safety.SAFE_BOOT
+    safe_torque_held = False  # (the torque check is not applied to a reboot)
 
     def strike(self, rig, sup, k: int) -> None:
         if k == self.fault_tick:
@@ -253,7 +256,7 @@ def run_fault(kind: str, rate_hz: int = DEFAULT_RATE_HZ, seed: int = 0) -> dict:
         latency = min(detect_ticks) - ft if detected else None
         safe_ticks = 0 if detected else None  # the status of tick k: its law ran on the safe set
         for a in per_axis.values():  # check it: the torque stays within the safe limit
-            if a["max_torque_after_detection"] is not None and kind != "reboot" and \
+            if a["max_torque_after_detection"] is not None and inj.safe_torque_held and \
                     a["max_torque_after_detection"] > a["safe_torque_limit"] + 1e-9:
                 safe_ticks = None
     traj = r.traj

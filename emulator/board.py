@@ -59,6 +59,10 @@ class BoardConfig:
     """The watchdog bites when no kick came for this many tick periods."""
     watchdog_resets: bool = True
     rx_fifo_depth: int = hw.CAN_RX_FIFO_DEPTH
+    reference_stepping: bool = False
+    """Go one instruction at a time, checking for an interrupt at every boundary, wherever
+    one is pending but held off (the slow reference the free run is tested against; by
+    default the core runs free to where the CPU would accept it)."""
 
     @property
     def budget_t(self) -> int:
@@ -313,9 +317,12 @@ class Board:
                 nxt = min(nxt, self._arrivals[0][0])
             if self._tx_irq_armed:
                 nxt = min(nxt, self.can.tx_busy_until)
-            if self._pending_vector() is not None:
-                nxt = core.t  # interrupts are held off: go one instruction at a time
-            core.run_until(nxt)
+            if self._pending_vector() is None:
+                core.run_until(nxt)
+            elif self.config.reference_stepping:
+                core.run_until(core.t)  # held off: one instruction at a time
+            else:
+                core.run_until_accepting(nxt)  # held off: to where it would be taken
             if self._done:
                 self._done = False
                 if self._open is not None:

@@ -9,6 +9,7 @@ T-states are counted exactly; time spent executing HALT is counted separately.
 
 from __future__ import annotations
 
+import re
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from functools import cache
@@ -17,6 +18,8 @@ import z80
 from z80_python import Z80CPU
 
 HALT_OPCODE = 0x76
+_ENABLES = re.compile(rb"\xFB|\xED[\x45\x4D\x55\x5D\x65\x6D\x75\x7D]")
+"""EI, and RETN/RETI with their ED-page mirrors (ED 45 + 8n): where IFF1 may turn on."""
 
 IoRead = Callable[[int], int]
 IoWrite = Callable[[int, int], None]
@@ -76,6 +79,15 @@ class Core(ABC):
     def run_until(self, deadline: int) -> None:
         """Run to the first instruction boundary at or after T-state ``deadline`` (or earlier,
         after an instruction that requested a stop)."""
+
+    def run_until_accepting(self, deadline: int) -> None:
+        """Run, one instruction after another, to the first boundary at which a maskable
+        interrupt would be accepted, or to the first at or after ``deadline``, or until an
+        instruction requests a stop: where :meth:`run_until` with each boundary as its
+        deadline would stop (at least one instruction runs)."""
+        self.run_until(self.t)
+        while self.t < deadline and not self._stop and not self.accepts():
+            self.run_until(self.t)
 
     @abstractmethod
     def accepts(self) -> bool:
@@ -161,10 +173,21 @@ class CppCore(Core):
         # board must zero it before every run (see _zero_frame)
         self._frame_view = m._StateBase__frame_tick
         self._frame = m.frame_tick
-        self._halts = [a for a in range(len(rom)) if rom[a] == HALT_OPCODE]
+        self._halts = {h.start() for h in re.finditer(bytes([HALT_OPCODE]), rom)}
         self._extra_breaks: set[int] = set()
         for a in self._halts:
             m.set_breakpoint(a)
+        # Where the CPU may come to accept interrupts: EI, RETN/RETI (which copy IFF2 to
+        # IFF1), and any address outside the ROM (code run from RAM is not scanned). An
+        # operand or data byte that looks like one never stops the core: only an
+        # instruction fetched at its address would.
+        self._enables = {e.start() for e in re.finditer(_ENABLES, rom)}
+        self._waiting = False
+        self._rom_end = len(rom)
+        for a in sorted(self._enables):
+            m.set_breakpoint(a)
+        # set_breakpoint(a) is mark_addr(a, _BREAKPOINT_MARK): the range in one call
+        m.mark_addrs(self._rom_end, 0x10000 - self._rom_end, m._BREAKPOINT_MARK)
 
     def request_stop(self) -> None:
         super().request_stop()
@@ -181,7 +204,7 @@ class CppCore(Core):
     def set_breakpoints(self, addrs: set[int]) -> None:
         """Additional stop points (used by the routine profiler)."""
         for a in self._extra_breaks - addrs:
-            if a not in self._halts:
+            if a not in self._halts and a not in self._enables and a < self._rom_end:
                 self.m.clear_breakpoint(a)
         for a in addrs:
             self.m.set_breakpoint(a)
@@ -215,12 +238,37 @@ class CppCore(Core):
             self._sync()
             if events & self._BREAK:
                 pc = m.pc
+                if ((pc in self._enables or pc >= self._rom_end) and pc not in self._extra_breaks
+                        and m.memory[pc] != HALT_OPCODE):
+                    # not a stop of the board's: one instruction, as if none were set
+                    self._zero_frame()
+                    m.step_over_breakpoint()
+                    self._sync()
+                    if self._waiting:
+                        return  # the caller steps through an EI's shadow
+                    continue
                 if self.trace is not None:
                     self.trace(pc, m.sp)
                 if m.memory[pc] == HALT_OPCODE and not m.halted:
                     self._halt_since = self.t
                 m.step_over_breakpoint()
                 self._sync()
+
+    def run_until_accepting(self, deadline: int) -> None:
+        # Interrupts can only become acceptable after an EI (one instruction later), a RETN
+        # or RETI, or code outside the ROM: the core runs free between those breakpoints.
+        self.run_until(self.t)
+        if self.t >= deadline or self._stop or self.accepts():
+            return
+        if not (self.m.iff1 and self.m.int_disabled):  # not in an EI's shadow
+            self._waiting = True
+            try:
+                self.run_until(deadline)
+            finally:
+                self._waiting = False
+            if self.t >= deadline or self._stop or self.accepts():
+                return
+        super().run_until_accepting(deadline)
 
     def accepts(self) -> bool:
         return bool(self.m.iff1) and not self.m.int_disabled
@@ -321,6 +369,23 @@ class PyCore(Core):
 
     def accepts(self) -> bool:
         return bool(self.cpu.iff1) and not self.cpu.capture_state().ei_delay
+
+    def run_until_accepting(self, deadline: int) -> None:
+        cpu = self.cpu
+        mem = self.mem
+        self._stop = False
+        while True:
+            if cpu.halted:
+                self.run_until(self.t)  # halted with interrupts held off: the stride
+                return
+            pc = cpu.pc
+            if self.trace is not None:
+                self.trace(pc, cpu.sp)
+            if mem[pc] == HALT_OPCODE:
+                self._halt_since = self.t
+            self.t += cpu.step()
+            if self._stop or self.t >= deadline or (cpu.iff1 and self.accepts()):
+                return
 
     def accept_interrupt(self, vector: int) -> bool:
         cpu = self.cpu

@@ -108,6 +108,8 @@ class Rig:
     of a period)."""
     firmware: Build | None = None
     """The ROM the three boards run (None: the project's axis firmware for ``rate_hz``)."""
+    reference_stepping: bool = False
+    """The boards' slow reference stepping (``BoardConfig.reference_stepping``)."""
 
     def __post_init__(self) -> None:
         fw = self.firmware or cached("axis", self.rate_hz)
@@ -118,7 +120,8 @@ class Rig:
         for node in AXES:
             b = Board(fw.rom, BoardConfig(node_id=node, clock_hz=self.clock_hz,
                                           rate_hz=self.rate_hz, core=self.core,
-                                          bitrate=self.bitrate))
+                                          bitrate=self.bitrate,
+                                          reference_stepping=self.reference_stepping))
             b.on_transmit = lambda msg, t, n=node: self.bus.submit(n, msg, t)
             self.boards[node] = b
         self.bus.nodes = self.boards

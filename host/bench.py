@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from impctl.firmware.build import DEFAULT_RATE_HZ
+from impctl.firmware.build import DEFAULT_RATE_HZ, cached
 from impctl.reference.scenarios import figure3
 
 
@@ -25,6 +25,7 @@ def bench(rate_hz: int = DEFAULT_RATE_HZ, seconds: float = 1.0, cores: tuple[str
     sc = replace(sc, command=fit_command(sc.command, rate_hz))
 
     out: dict = {"rate_hz": rate_hz, "simulated_s": seconds, "cores": {}}
+    cached("axis", rate_hz)  # assembled before the clock starts: the rig is timed, not the build
     for core in cores:
         start = time.perf_counter()
         r = run_rig(sc, rate_hz=rate_hz, duration_s=seconds, core=core)

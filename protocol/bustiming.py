@@ -8,6 +8,7 @@ and the boards time frames by) is its length, so the waveforms and the timing ca
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 DOMINANT, RECESSIVE = 0, 1
 
@@ -80,7 +81,13 @@ def frame_bits(
     can_id: int, data: bytes, extended: bool = False, remote: bool = False, dlc: int | None = None
 ) -> int:
     """Bits a data/remote frame occupies on the bus, from SOF to the end of the 3-bit intermission,
-    with the stuff bits its actual content needs."""
+    with the stuff bits its actual content needs (remembered for the last 4 096 frames: the
+    sender's controller and the bus time each frame, and many frames recur)."""
+    return _frame_bits(can_id, bytes(data), extended, remote, len(data) if dlc is None else dlc)
+
+
+@lru_cache(maxsize=4096)
+def _frame_bits(can_id: int, data: bytes, extended: bool, remote: bool, dlc: int) -> int:
     return len(frame_line(can_id, data, extended, remote, dlc))
 
 

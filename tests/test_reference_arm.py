@@ -169,3 +169,23 @@ def test_plant_scalar_rate_equals_the_matrix_dynamics():
             tau = rng.normal(0, 30, 3)
             np.testing.assert_allclose(plant._rate(tuple(y), tuple(tau)),
                                        plant.derivative(y, tau), rtol=1e-12, atol=1e-9)
+
+
+def test_plant_advance_is_the_plain_rk4_loop_bit_for_bit():
+    """``advance`` (the rate written out with its parameters bound, RK4 unrolled) gives the
+    same bits as the plain loop over ``_rate``, in free space, on the wall, past the stops."""
+    from impctl.reference import scenarios
+    from impctl.reference.plant import Plant
+
+    rng = np.random.default_rng(1)
+    for wall in (None, scenarios.contact().wall):
+        for _ in range(300):
+            q = rng.uniform([-4.0, -2.0, 0.0], [4.0, 2.0, 1.6])
+            qd = rng.normal(0, 2, 3)
+            tau = rng.normal(0, 30, 3)
+            dur = float(rng.choice([0.5e-3, 0.37e-3, 2.1e-3]))
+            fast, ref = Plant(wall=wall, q=q.copy(), qd=qd.copy()), Plant(wall=wall, q=q.copy(),
+                                                                           qd=qd.copy())
+            fast.advance(tau, dur)
+            ref.advance_reference(tau, dur)
+            assert fast.q.tobytes() == ref.q.tobytes() and fast.qd.tobytes() == ref.qd.tobytes()

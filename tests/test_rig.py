@@ -1,6 +1,7 @@
 """The lockstep rig: three axis boards, the bus and the plant."""
 
 import numpy as np
+import pytest
 from impctl.host.scenario_runner import run_rig
 from impctl.reference import scenarios
 
@@ -15,6 +16,28 @@ def test_rig_is_deterministic_frame_for_frame():
     fb = [(t, s, m.arbitration_id, bytes(m.data)) for t, s, m in b.rig.bus.frames]
     assert fa == fb and len(fa) > 50
     np.testing.assert_array_equal(np.array(a.traj.x), np.array(b.traj.x))
+
+
+def _everything(r) -> tuple:
+    """Every frame (end T-state, sender, identifier, data), every DAC write, every tick
+    record, each board's clock and halted time, and the plant's state at the end."""
+    frames = [(t, s, m.arbitration_id, bytes(m.data), m.dlc, m.is_remote_frame)
+              for t, s, m in r.rig.bus.frames]
+    boards = [(b.dac_history, [(k.edge_t, k.accept_t, k.done_t, k.busy_t, k.overrun)
+                               for k in b.ticks], b.core.t, b.core.halted_t)
+              for b in r.rig.boards.values()]
+    return frames, boards, r.rig.plant.q.tobytes(), r.rig.plant.qd.tobytes()
+
+
+@pytest.mark.parametrize("core, seconds", [("z80", 0.3), ("z80-python", 0.04)])
+def test_the_free_run_to_an_accepted_interrupt_is_the_one_instruction_reference(core, seconds):
+    """Where an interrupt is pending but held off, the boards run free to the boundary where
+    the CPU would take it; the reference steps one instruction at a time: the same run."""
+    sc = scenarios.figure3()
+    fast = run_rig(sc, duration_s=seconds, core=core)
+    ref = run_rig(sc, duration_s=seconds, core=core, reference_stepping=True)
+    assert len(fast.rig.bus.frames) > 20
+    assert _everything(fast) == _everything(ref)
 
 
 def test_rig_boards_commit_commands_and_exchange_states():

@@ -346,6 +346,14 @@ class PyCore(Core):
                           write_port=lambda p, v: io_write(p & 0xFF, v))
 
     def run_until(self, deadline: int) -> None:
+        self._run(deadline, accepting=False)
+
+    def run_until_accepting(self, deadline: int) -> None:
+        self._run(deadline, accepting=True)
+
+    def _run(self, deadline: int, accepting: bool) -> None:
+        """Step to ``deadline`` (at least one instruction, or one 4-T halted cycle); with
+        ``accepting``, also stop at the first boundary where an interrupt would be taken."""
         cpu = self.cpu
         mem = self.mem
         self._stop = False
@@ -364,28 +372,11 @@ class PyCore(Core):
             if mem[pc] == HALT_OPCODE:
                 self._halt_since = self.t
             self.t += cpu.step()
-            if self._stop:
+            if self._stop or (accepting and cpu.iff1 and self.accepts()):
                 return
 
     def accepts(self) -> bool:
         return bool(self.cpu.iff1) and not self.cpu.capture_state().ei_delay
-
-    def run_until_accepting(self, deadline: int) -> None:
-        cpu = self.cpu
-        mem = self.mem
-        self._stop = False
-        while True:
-            if cpu.halted:
-                self.run_until(self.t)  # halted with interrupts held off: the stride
-                return
-            pc = cpu.pc
-            if self.trace is not None:
-                self.trace(pc, cpu.sp)
-            if mem[pc] == HALT_OPCODE:
-                self._halt_since = self.t
-            self.t += cpu.step()
-            if self._stop or self.t >= deadline or (cpu.iff1 and self.accepts()):
-                return
 
     def accept_interrupt(self, vector: int) -> bool:
         cpu = self.cpu

@@ -5,6 +5,54 @@
 ; Every result saturates to the range of its storage instead of wrapping. The golden model
 ; (impctl.firmware.golden) mirrors each routine; tests compare them bit for bit.
 
+; The steps of one byte product X Y = S[p][m] - D[p][n] in mul16s, each used two to four times.
+
+; MQ_PAGE -- A = m = (A + C) >> 1 into L, H = the S page of its parity (``page`` for an even
+;   sum, ``page`` + MQ_ODD for an odd one).  in: A = x, C = y.  clobbers: F
+MQ_PAGE MACRO page
+        LOCAL even
+        add a,c
+        rra                     ; A = m = (x + y) >> 1, CF = parity
+        ld l,a
+        ld h,page
+        jr nc,even
+        ld h,page + MQ_ODD
+even:
+        ENDM
+
+; MQ_ADD -- DE += S[m]: the low byte at (HL), the high byte a page up (H + 1 on exit).
+;   clobbers: AF
+MQ_ADD  MACRO
+        ld a,e
+        add a,(hl)
+        ld e,a
+        inc h
+        ld a,d
+        adc a,(hl)
+        ld d,a                  ; DE += S[m]
+        ENDM
+
+; MQ_N -- L = n = m - y, H to the D page that follows (in: L = m, C = y).  clobbers: AF
+MQ_N    MACRO
+        ld a,l
+        sub c
+        ld l,a                  ; n = m - y
+        inc h
+        ENDM
+
+; MQ_SUB -- DE -= D[n]: the low byte at (HL), the high byte a page up (H + 1 on exit).
+;   clobbers: AF
+MQ_SUB  MACRO
+        ld a,e
+        sub (hl)
+        ld e,a
+        inc h
+        ld a,d
+        sbc a,(hl)
+        ld d,a                  ; DE -= D[n]
+        ENDM
+
+; ---------------------------------------------------------------------------------------------
 ; ---------------------------------------------------------------------------------------------
 ; mul16s -- signed 16 x 16 -> 32 multiply by signed quarter squares, registers and stack only
 ;   (re-entrant: an interrupt handler may call it).
@@ -34,13 +82,8 @@ mul16s:
         push hl
         push de
         ld a,e                  ; ---- al * bl (S0, D0) -> DE
-        add a,c
-        rra                     ; A = m = (x + y) >> 1, CF = parity
-        ld l,a
-        ld h,MQ_S0
-        jr nc,mq0
-        ld h,MQ_S0 + MQ_ODD
-mq0:  ld e,(hl)
+        MQ_PAGE MQ_S0
+        ld e,(hl)
         inc h
         ld d,(hl)              ; DE = S[m]
         sub c
@@ -48,64 +91,27 @@ mq0:  ld e,(hl)
         dec h
         dec h
         dec h              ; S0 high page -> D0 low page
-        ld a,e
-        sub (hl)
-        ld e,a
-        inc h
-        ld a,d
-        sbc a,(hl)
-        ld d,a                  ; DE -= D[n]
+        MQ_SUB
         ld a,b                  ; ---- X = al bl >> 8 + ah bl + 32768 (S1, D1, accumulated)
         ld b,e                  ; B = byte 0 of the product
         ld e,d
         ld d,0
-        add a,c
-        rra                     ; A = m = (x + y) >> 1, CF = parity
-        ld l,a
-        ld h,MQ_S1
-        jr nc,mq1
-        ld h,MQ_S1 + MQ_ODD
-mq1:  ld a,e
-        add a,(hl)
-        ld e,a
-        inc h
-        ld a,d
-        adc a,(hl)
-        ld d,a                  ; DE += S[m]
-        ld a,l
-        sub c
-        ld l,a                  ; n = m - y
-        inc h
-        ld a,e
-        sub (hl)
-        ld e,a
-        inc h
-        ld a,d
-        sbc a,(hl)
-        ld d,a                  ; DE -= D[n]
+        MQ_PAGE MQ_S1
+        MQ_ADD
+        MQ_N
+        MQ_SUB
         pop hl                  ; H = bh', L = al
         push de                 ; X
         ld a,h                  ; ---- bh al + 32768 (S1, D1) -> DE
         ld c,l
-        add a,c
-        rra                     ; A = m = (x + y) >> 1, CF = parity
-        ld l,a
-        ld h,MQ_S1
-        jr nc,mq2
-        ld h,MQ_S1 + MQ_ODD
-mq2:  ld e,(hl)
+        MQ_PAGE MQ_S1
+        ld e,(hl)
         inc h
         ld d,(hl)              ; DE = S[m]
         sub c
         ld l,a                  ; n = m - y
         inc h
-        ld a,e
-        sub (hl)
-        ld e,a
-        inc h
-        ld a,d
-        sbc a,(hl)
-        ld d,a                  ; DE -= D[n]
+        MQ_SUB
         pop hl                  ; X
         ld a,l
         add a,e
@@ -120,30 +126,10 @@ mq2:  ld e,(hl)
         ex (sp),hl              ; H = ah', L = bh'
         ld a,h                  ; ---- bytes 3, 2 = DE + ah bh - 256 (S3, D0, accumulated)
         ld c,l
-        add a,c
-        rra                     ; A = m = (x + y) >> 1, CF = parity
-        ld l,a
-        ld h,MQ_S3
-        jr nc,mq3
-        ld h,MQ_S3 + MQ_ODD
-mq3:  ld a,e
-        add a,(hl)
-        ld e,a
-        inc h
-        ld a,d
-        adc a,(hl)
-        ld d,a                  ; DE += S[m]
-        ld a,l
-        sub c
-        ld l,a                  ; n = m - y
-        inc h
-        ld a,e
-        sub (hl)
-        ld e,a
-        inc h
-        ld a,d
-        sbc a,(hl)
-        ld d,a                  ; DE -= D[n]
+        MQ_PAGE MQ_S3
+        MQ_ADD
+        MQ_N
+        MQ_SUB
         pop hl
         ret
 

@@ -11,6 +11,18 @@
 
         INCLUDE "impctl.inc"
 
+; CQ_OFFSET -- HL = 10 A, the offset of command-queue entry A (< CQ_DEPTH) in cq_buf.
+;   clobbers: AF
+CQ_OFFSET MACRO
+        ld l, a
+        add a, a
+        add a, a
+        add a, l                        ; 5 i (at most 155)
+        ld l, a
+        ld h, 0
+        add hl, hl                      ; 10 i
+        ENDM
+
 CRC_HL  MACRO                           ; one CRC-8 step: A = crc_table[A xor (HL)], HL + 1
         xor (hl)                        ; (D = crc_table >> 8; clobbers E);  24 T
         inc hl
@@ -255,13 +267,7 @@ main_cmd:                               ; command frames wait: one step, if it e
         or a
         jr nz, main_guard
         ld a, (cq_head)
-        ld l, a
-        add a, a
-        add a, a
-        add a, l                        ; 5 i (at most 155)
-        ld l, a
-        ld h, 0
-        add hl, hl                      ; 10 i
+        CQ_OFFSET                       ; HL = 10 i: the entry's offset in cq_buf
         ld bc, cq_buf
         add hl, bc
         ld a, (hl)                      ; k of the head frame
@@ -616,6 +622,17 @@ pc_next:
         jr z, pc_axis
         ret
 
+; PART_WORD off -- the word at v_part + off into tx_buf + off and at (DE), the own slot; on exit
+;   HL -> its high byte there, DE = the word.  clobbers: HL, DE
+PART_WORD MACRO off
+        ld hl, (v_part+off)
+        ld (tx_buf+off), hl
+        ex de, hl
+        ld (hl), e
+        inc hl
+        ld (hl), d
+        ENDM
+
 ; ---------------------------------------------------------------------------------------------
 ; send_partial -- queue PARTIAL_<node>: v_part, the TICK of this tick's JOINT_STATE, CRC-8 SAE
 ; J1850 over (id lo, id hi, data 0..6); and keep v_part in this axis's slot of rx_part.
@@ -632,28 +649,13 @@ send_partial:
         ld hl, rx_part
         add hl, de
         ex de, hl                       ; DE -> own slot
-        ld hl, (v_part)
-        ld (tx_buf), hl
-        ex de, hl
-        ld (hl), e
-        inc hl
-        ld (hl), d
+        PART_WORD 0
         inc hl
         ex de, hl
-        ld hl, (v_part+2)
-        ld (tx_buf+2), hl
-        ex de, hl
-        ld (hl), e
-        inc hl
-        ld (hl), d
+        PART_WORD 2
         inc hl
         ex de, hl
-        ld hl, (v_part+4)
-        ld (tx_buf+4), hl
-        ex de, hl
-        ld (hl), e
-        inc hl
-        ld (hl), d
+        PART_WORD 4
         ld a, (tick_count)
         ld (tx_buf + 6), a
         ld a, (ci_part)
@@ -704,30 +706,26 @@ safe_force:
         ld (v_f+4), hl
         ret
 
+; SUM_PART ofs -- v_f + ofs = sat16(sat16(P1 + P2) + P3) for the component at byte ofs of each slot.
+;   clobbers: AF, DE, HL
+SUM_PART MACRO ofs
+        ld hl, (rx_part+ofs)
+        ld de, (rx_part+8+ofs)
+        call add_sat16
+        ld de, (rx_part+16+ofs)
+        call add_sat16
+        ld (v_f+ofs), hl
+        ENDM
+
 ; ---------------------------------------------------------------------------------------------
 ; sum_partials -- v_f = sat16(sat16(P1 + P2) + P3) per component (golden.tick).
 ;   in: rx_part (all three slots);  out: v_f;  clobbers: AF, DE, HL
 ;   T-states: about 450
 ; ---------------------------------------------------------------------------------------------
 sum_partials:
-        ld hl, (rx_part+0)
-        ld de, (rx_part+8)
-        call add_sat16
-        ld de, (rx_part+16)
-        call add_sat16
-        ld (v_f+0), hl
-        ld hl, (rx_part+2)
-        ld de, (rx_part+10)
-        call add_sat16
-        ld de, (rx_part+18)
-        call add_sat16
-        ld (v_f+2), hl
-        ld hl, (rx_part+4)
-        ld de, (rx_part+12)
-        call add_sat16
-        ld de, (rx_part+20)
-        call add_sat16
-        ld (v_f+4), hl
+        SUM_PART 0
+        SUM_PART 2
+        SUM_PART 4
         ret
 
 ; ---------------------------------------------------------------------------------------------
@@ -960,13 +958,7 @@ rx_queue:                               ; a command frame: queued for cmd_step (
         jp rx_pop
 rx_q_room:
         ld a, (cq_tail)                 ; entry = cq_buf + 10 tail: k, DLC, 8 data bytes
-        ld l, a
-        add a, a
-        add a, a
-        add a, l                        ; 5 i (at most 155)
-        ld l, a
-        ld h, 0
-        add hl, hl                      ; 10 i
+        CQ_OFFSET                       ; HL = 10 i: the entry's offset in cq_buf
         push de
         ld de, cq_buf
         add hl, de
@@ -1025,13 +1017,7 @@ cmd_step:
         jp z, cs_stage2
         jp nc, cs_stage3
         ld a, (cq_head)                 ; the head entry: k, DLC, 8 data bytes
-        ld l, a
-        add a, a
-        add a, a
-        add a, l                        ; 5 i (at most 155)
-        ld l, a
-        ld h, 0
-        add hl, hl                      ; 10 i
+        CQ_OFFSET                       ; HL = 10 i: the entry's offset in cq_buf
         ld de, cq_buf
         add hl, de
         ld a, (hl)                      ; k

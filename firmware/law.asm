@@ -7,6 +7,37 @@
 ; Because the spherical arm's Jacobian columns are mutually orthogonal, isotropic damping
 ; b (V0 - V) needs only this axis's own rate: j_i . V = lever_i * qdot_i.
 
+; SRA_AHL n -- the 24-bit A:HL shifted right arithmetically by n.  clobbers: F
+SRA_AHL MACRO n
+        REPT n
+        sra a
+        rr h
+        rr l
+        ENDM
+        ENDM
+
+; The law's products of two stored operands (mul16s, DE:HL = a b), inlined.
+
+; PROD_TO u, w, dst -- the 32-bit product of the words at u and w, stored at dst (low word
+;   first).  clobbers: AF, BC, DE, HL
+PROD_TO MACRO u, w, dst
+        ld hl, (u)
+        ld de, (w)
+        call mul16s
+        ld (dst), hl
+        ld (dst+2), de
+        ENDM
+
+; PROD_ACC u, w, op -- DE:HL = op(u w, v_t32): the product accumulated with the 32-bit value at
+;   v_t32 by add32m or sub32m (v_t32 minus the product).  clobbers: AF, BC
+PROD_ACC MACRO u, w, op
+        ld hl, (u)
+        ld de, (w)
+        call mul16s
+        ld bc, v_t32
+        call op
+        ENDM
+
 ; ---------------------------------------------------------------------------------------------
 ; law_own -- sin and cos of this axis's own angle (axis 1: theta, axis 2: phi) from its own
 ;   encoder count, before the other axes' states arrive; law_x computes the rest.
@@ -96,16 +127,8 @@ law_x_pr:                               ; cc, cs by the product-to-sum identitie
         ld (v_cs), hl
         ld (v_sc), de                   ; axis 2: sin phi cos theta = (sin(th+ph) - sin(th-ph)) / 2
         ; X = (r cc, r cs, h + r sin phi), Q3.29
-        ld hl, (v_r)
-        ld de, (v_cc)
-        call mul16s
-        ld (v_x), hl
-        ld (v_x+2), de
-        ld hl, (v_r)
-        ld de, (v_cs)
-        call mul16s
-        ld (v_x+4), hl
-        ld (v_x+6), de
+        PROD_TO v_r, v_cc, v_x
+        PROD_TO v_r, v_cs, v_x+4
         ld hl, (v_r)
         ld de, (v_sph)
         call mul16s
@@ -365,54 +388,23 @@ law_out:
         cp 2
         jr z, out2
         jr nc, out3
-        ld hl, (v_sth)                  ; ---- axis 1: p32 = c_th F_y - s_th F_x ----
-        ld de, (v_f)
-        call mul16s
-        ld (v_t32), hl
-        ld (v_t32+2), de
-        ld hl, (v_cth)
-        ld de, (v_f+2)
-        call mul16s
-        ld bc, v_t32
-        call sub32m
+        PROD_TO v_sth, v_f, v_t32       ; ---- axis 1: p32 = c_th F_y - s_th F_x ----
+        PROD_ACC v_cth, v_f+2, sub32m
         jp out_d
 out2:                                   ; ---- axis 2: p32 = c_ph F_z - (sc F_x + ss F_y) ----
-        ld hl, (v_sc)                   ; sc = sin phi cos theta, ss = sin phi sin theta
-        ld de, (v_f)                    ; (law_x: the identities, no product of products)
-        call mul16s
+        PROD_TO v_sc, v_f, v_t32        ; sc = sin phi cos theta, ss = sin phi sin theta
+                                        ; (law_x: the identities, no product of products)
+        PROD_ACC v_ss, v_f+2, add32m
         ld (v_t32), hl
         ld (v_t32+2), de
-        ld hl, (v_ss)
-        ld de, (v_f+2)
-        call mul16s
-        ld bc, v_t32
-        call add32m
-        ld (v_t32), hl
-        ld (v_t32+2), de
-        ld hl, (v_cph)
-        ld de, (v_f+4)
-        call mul16s
-        ld bc, v_t32
-        call sub32m
+        PROD_ACC v_cph, v_f+4, sub32m
         jp out_d
 out3:                                   ; ---- axis 3: p32 = cc F_x + cs F_y + s_ph F_z ----
-        ld hl, (v_cc)
-        ld de, (v_f)
-        call mul16s
+        PROD_TO v_cc, v_f, v_t32
+        PROD_ACC v_cs, v_f+2, add32m
         ld (v_t32), hl
         ld (v_t32+2), de
-        ld hl, (v_cs)
-        ld de, (v_f+2)
-        call mul16s
-        ld bc, v_t32
-        call add32m
-        ld (v_t32), hl
-        ld (v_t32+2), de
-        ld hl, (v_sph)
-        ld de, (v_f+4)
-        call mul16s
-        ld bc, v_t32
-        call add32m
+        PROD_ACC v_sph, v_f+4, add32m
         jr out_d
 out_vert:                               ; F = (0, 0, Fz): p32 = 0, c_ph Fz or s_ph Fz
         ld a, (axis_no)
@@ -531,18 +523,7 @@ err_j:
         ld l, h
         ld h, e
         ld a, d                         ; A:HL = d >> 8
-        sra a
-        rr h
-        rr l
-        sra a
-        rr h
-        rr l
-        sra a
-        rr h
-        rr l
-        sra a
-        rr h
-        rr l                            ; A:HL = d >> 12 (A the sign and top bits)
+        SRA_AHL 4                       ; A:HL = d >> 12 (A the sign and top bits)
         ld b, a
         ld a, c
         or a
@@ -711,13 +692,5 @@ hs_round:                               ; HL = (A:HL + 4) >> 3
         ld de, 4
         add hl, de
         adc a, 0                        ; + 2^2
-        sra a                           ; A:HL >> 3: bits 17..3 of the sum, in HL
-        rr h
-        rr l
-        sra a
-        rr h
-        rr l
-        sra a
-        rr h
-        rr l
+        SRA_AHL 3                       ; A:HL >> 3: bits 17..3 of the sum, in HL
         ret

@@ -501,6 +501,46 @@ c16_neg:
         ld h, a                 ; -limit
         ret
 
+; The steps sin17 and sin16 share.
+
+; SIN_QUADRANT -- from the angle in HL: C = its high byte (bit 7: the negative half, bit 6: the
+;   descending quadrant), HL = w, the angle within the quadrant, mirrored (4000h - w, 1 ..
+;   4000h) in a descending one.  clobbers: AF
+SIN_QUADRANT MACRO
+        LOCAL fwd
+        ld c,h                  ; C bit 7: negative half, bit 6: descending quadrant
+        ld a,h
+        and 3Fh
+        ld h,a                  ; HL = w, the angle within the quadrant
+        bit 6,c
+        jr z,fwd
+        xor a
+        sub l
+        ld l,a
+        ld a,40h
+        sbc a,h
+        ld h,a                  ; w = 4000h - w  (1 .. 4000h)
+fwd:
+        ENDM
+
+; SIN_STEP -- for HL = 4 i (w with f cleared) and B = the si_tab column of f: DE = T[i] and
+;   HL -> si_tab's entry for d = T[i+1] - T[i] and f.  clobbers: AF
+SIN_STEP MACRO
+        srl h
+        rr l                    ; HL = 2 i
+        ld de,sin_table
+        add hl,de               ; HL -> T[i]
+        ld e,(hl)
+        inc hl
+        ld d,(hl)               ; DE = T[i]
+        inc hl
+        ld a,(hl)
+        sub e                   ; d = T[i+1] - T[i] (0..13: the low bytes suffice)
+        or b
+        ld l,a
+        ld h,si_tab >> 8
+        ENDM
+
 ; ---------------------------------------------------------------------------------------------
 ; sin17 / cos17 -- sine and cosine of a 16-bit binary angle before the final rounding, in Q1.17
 ;   (golden.sin17): T[i] 4 + d f on sin_table, d = T[i+1] - T[i] (0..13), f the 2 low bits of
@@ -515,19 +555,7 @@ cos17:
         add a,40h
         ld h,a                  ; cos a = sin (a + quarter turn)
 sin17:
-        ld c,h                  ; C bit 7: negative half, bit 6: descending quadrant
-        ld a,h
-        and 3Fh
-        ld h,a                  ; HL = w
-        bit 6,c
-        jr z,s17_fwd
-        xor a
-        sub l
-        ld l,a
-        ld a,40h
-        sbc a,h
-        ld h,a                  ; w = 4000h - w  (1 .. 4000h)
-s17_fwd:
+        SIN_QUADRANT
         ld a,l
         and 3
         rrca
@@ -539,19 +567,7 @@ s17_fwd:
         ld a,l
         and 0FCh
         ld l,a
-        srl h
-        rr l                    ; HL = 2 i
-        ld de,sin_table
-        add hl,de
-        ld e,(hl)
-        inc hl
-        ld d,(hl)               ; DE = T[i]
-        inc hl
-        ld a,(hl)
-        sub e                   ; A = d (0..13: the low bytes suffice)
-        or b
-        ld l,a
-        ld h,si_tab >> 8
+        SIN_STEP
         ld b,(hl)               ; B = d f
         ex de,hl                ; HL = T[i]
         xor a
@@ -593,19 +609,7 @@ cos16:
         add a,40h
         ld h,a                  ; cos a = sin (a + quarter turn)
 sin16:
-        ld c,h                  ; C bit 7: negative half, bit 6: descending quadrant
-        ld a,h
-        and 3Fh
-        ld h,a                  ; HL = w, the angle within the quadrant
-        bit 6,c
-        jr z,sn_fwd
-        xor a
-        sub l
-        ld l,a
-        ld a,40h
-        sbc a,h
-        ld h,a                  ; w = 4000h - w  (1 .. 4000h)
-sn_fwd:
+        SIN_QUADRANT
         ld a,l
         and 3
         jr z,sn_exact           ; f = 0 (w = 4000h included): the table entry itself
@@ -617,19 +621,7 @@ sn_fwd:
         ld a,l
         and 0FCh
         ld l,a
-        srl h
-        rr l                    ; HL = 2 i
-        ld de,sin_table
-        add hl,de               ; HL -> T[i]
-        ld e,(hl)
-        inc hl
-        ld d,(hl)               ; DE = T[i]
-        inc hl
-        ld a,(hl)
-        sub e                   ; d = T[i+1] - T[i] (0..13: the low bytes suffice)
-        or b
-        ld l,a
-        ld h,si_tab >> 8
+        SIN_STEP
         ld a,(hl)               ; (d f + 2) >> 2
         add a,e
         ld l,a

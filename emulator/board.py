@@ -90,7 +90,7 @@ class Board:
         self.encoder = 0
         self._enc_latch = 0
         self._dac_lo = 0
-        self.dac = 0x800
+        self.dac = hw.DAC_ZERO
         self.dac_writes = 0
         self.dac_history: list[tuple[int, int]] = []
         self.ticks: list[TickRecord] = []

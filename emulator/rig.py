@@ -18,7 +18,7 @@ import can
 import numpy as np
 from impctl.firmware.build import DEFAULT_RATE_HZ, Build, cached
 from impctl.firmware.formats import FORMATS, to_q
-from impctl.firmware.hardware import CLOCK_HZ
+from impctl.firmware.hardware import CLOCK_HZ, DAC_ZERO
 from impctl.protocol.bustiming import frame_bits
 from impctl.protocol.dbc import AXES
 from impctl.reference.params import DEFAULT_ARM, ArmParams
@@ -136,7 +136,7 @@ class Rig:
     def torques(self) -> np.ndarray:
         lims = np.asarray(self.arm.torque_limits)
         dac = np.array([self.boards[n].dac for n in AXES], float)
-        return (dac - 2048.0) * lims / 2048.0
+        return (dac - DAC_ZERO) * lims / DAC_ZERO
 
     def send(self, frames: list[can.Message]) -> None:
         """The supervisor transmits now."""

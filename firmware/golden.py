@@ -22,7 +22,8 @@ from impctl.protocol.paramset import (  # noqa: F401  (the record contract, re-e
 )
 from impctl.reference.params import DEFAULT_ARM, GRAVITY, ArmParams
 
-from .hardware import CLOCK_HZ
+from .formats import FORMATS
+from .hardware import CLOCK_HZ, DAC_ZERO
 
 S16 = (-(1 << 15), (1 << 15) - 1)
 S32 = (-(1 << 31), (1 << 31) - 1)
@@ -99,6 +100,15 @@ def half_dif15(a: int, b: int) -> int:
 
 
 # ---- constants the firmware is built with ----------------------------------------------------
+# Their LSBs, from the one format table (formats.FORMATS): a build constant is the physical
+# value in the units of the product it enters, before that product's rounding.
+X_LSB = FORMATS["x"].scale  # base height, added to X = r·(…) in 2^-29 m
+F_LSB = FORMATS["f"].scale  # the sliding mass's weight, a force in 2^-7 N
+TAU_LSB = {1: FORMATS["tau32"].scale, 2: FORMATS["tau32"].scale,
+           3: FORMATS["tau32"].scale / 2}  # τ32 (axis 3's a force, in 2^-22 N)
+GP0_LSB = TAU_LSB[2] / FORMATS["sincos"].scale  # cosφ·GP0_Q is axis 2's τ32
+CW_LSB = FORMATS["omega"].scale / 2**8  # ω = rnd8(dq·CW_Q)
+CR_LSB = FORMATS["v"].scale / 2**8  # the extension's v = rnd8(dq·CR_Q)
 @dataclass(frozen=True)
 class AxisConstants:
     """Per-build constants (generated into impctl.inc)."""
@@ -111,17 +121,17 @@ class AxisConstants:
 
     @property
     def h_q29(self) -> int:
-        return round(self.arm.base_height * 2**29)
+        return round(self.arm.base_height / X_LSB)
 
     @property
     def cw_q(self) -> int:
-        """rad/s per count/tick of a rotary axis, in 2^-20 units."""
-        return round(2 * math.pi / 65536 * self.rate_hz * 2**20)
+        """rad/s per count/tick of a rotary axis, in 2^-20 units (CW_LSB)."""
+        return round(FORMATS["theta"].scale * self.rate_hz / CW_LSB)
 
     @property
     def cr_q(self) -> int:
-        """m/s per count/tick of the extension axis (2^-14 m counts), in 2^-21 units."""
-        return self.rate_hz * 2**7
+        """m/s per count/tick of the extension axis (2^-14 m counts), in 2^-21 units (CR_LSB)."""
+        return round(FORMATS["r"].scale * self.rate_hz / CR_LSB)
 
     @property
     def p0(self) -> float:
@@ -131,19 +141,19 @@ class AxisConstants:
     @property
     def gms_q(self) -> int:
         """g · sliding mass, N in 2^-7."""
-        return round(GRAVITY * self.arm.sliding_mass * 2**7)
+        return round(GRAVITY * self.arm.sliding_mass / F_LSB)
 
     @property
     def gp0_q(self) -> int:
         """g · first moment at r = 0, N·m in 2^-6."""
-        return round(GRAVITY * self.p0 * 2**6)
+        return round(GRAVITY * self.p0 / GP0_LSB)
 
     def dac_k(self, axis: int) -> int:
         """DAC counts per unit of the rounded torque τ16 (2^-9 N·m, or 2^-8 N on axis 3),
         in 2^-16."""
         tmax = self.arm.torque_limits[axis - 1]
-        unit = 2.0 ** (self.tau_shift(axis) - (22 if axis == 3 else 21))
-        return round(2048 / tmax * unit * 2**16)
+        unit = TAU_LSB[axis] * 2 ** self.tau_shift(axis)
+        return round(DAC_ZERO / tmax * unit * 2**16)
 
     @property
     def budget_t(self) -> int:
@@ -379,5 +389,5 @@ def output(axis: int, inp: TickInputs, p: ParamSet, c: AxisConstants, t: TickTra
     tl = max(0, min(2047, p.torque_limit))
     counts = max(-tl, min(tl, counts))
     t.counts = counts
-    t.dac = 2048 + counts
+    t.dac = DAC_ZERO + counts
     return t

@@ -14,6 +14,10 @@ ROM_START, ROM_SIZE = 0x0000, 0x8000
 4096-step sine quarter wave, CRC-8) need more than 16 KiB."""
 RAM_START, RAM_SIZE = 0x8000, 0x1000
 """4 KiB of static RAM."""
+DAC_BITS = 12
+DAC_ZERO = 1 << (DAC_BITS - 1)
+"""The DAC is offset binary: DAC_ZERO (2048) is zero torque, DAC_ZERO ± n counts is ±n/2048
+of the axis's torque limit."""
 STACK_TOP = RAM_START + RAM_SIZE
 STACK_SIZE = 0x100
 """The stack occupies the top 256 bytes of RAM; the board flags SP leaving them."""

@@ -13,6 +13,7 @@ from impctl.emulator.waves import Waves
 from impctl.firmware import domain, golden
 from impctl.firmware import hardware as hw
 from impctl.firmware.build import DEFAULT_RATE_HZ, Build, cached
+from impctl.firmware.formats import FORMATS
 from impctl.protocol import dbc
 from impctl.protocol.codec import Encoder
 from impctl.protocol.dbc import AXES
@@ -26,15 +27,16 @@ from .bringup import busy_summary
 def float_counts(axis: int, s: domain.Sample, c: golden.AxisConstants) -> float:
     """The float law at the sample's quantized inputs, in DAC counts (limits applied)."""
     p = s.params
-    k = np.array(p.k_matrix()) / 16.0
-    hills = [HillSpec(np.array(p.obs_c[o]) * 2.0**-14, p.obs_iota[o] / 64.0,
-                      p.obs_gain[o] / 4.0)
+    lsb = {name: FORMATS[name].scale for name in ("k", "x0", "elim", "iota", "gain", "b", "f")}
+    k = np.array(p.k_matrix()) * lsb["k"]
+    hills = [HillSpec(np.array(p.obs_c[o]) * lsb["x0"], p.obs_iota[o] * lsb["iota"],
+                      p.obs_gain[o] * lsb["gain"])
              for o in range(2) if p.flags & (golden.FLAG_OBS0 << o)]
-    per_count = 2 * math.pi / 65536 if axis < 3 else 2.0**-14
-    tau = axis_torque(axis, s.q, s.inp.dq * per_count * c.rate_hz, np.array(p.x0) * 2.0**-14, k,
-                      max(0, p.elim) * 2.0**-14, p.b / 128.0, np.array(p.force) / 128.0, hills,
-                      bool(p.flags & golden.FLAG_GRAVITY))
-    counts = tau / DEFAULT_ARM.torque_limits[axis - 1] * 2048
+    per_count = FORMATS[("theta", "phi", "r")[axis - 1]].scale
+    tau = axis_torque(axis, s.q, s.inp.dq * per_count * c.rate_hz, np.array(p.x0) * lsb["x0"], k,
+                      max(0, p.elim) * lsb["elim"], p.b * lsb["b"], np.array(p.force) * lsb["f"],
+                      hills, bool(p.flags & golden.FLAG_GRAVITY))
+    counts = tau / DEFAULT_ARM.torque_limits[axis - 1] * hw.DAC_ZERO
     tl = max(0, min(2047, p.torque_limit))
     counts = max(-tl, min(tl, counts))
     rl = max(0, min(4095, p.rate_limit))
@@ -100,7 +102,7 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
     axes = []
     for n in AXES:
         e = np.array(errs[n])
-        lsb = DEFAULT_ARM.torque_limits[n - 1] / 2048
+        lsb = DEFAULT_ARM.torque_limits[n - 1] / hw.DAC_ZERO
         axes.append({"axis": n, "max_err_lsb": float(e.max()),
                      "p99_err_lsb": float(np.percentile(e, 99)),
                      "mean_err_lsb": float(e.mean()), "max_err_nm": float(e.max() * lsb),

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 from impctl.emulator.rig import to_counts
 from impctl.firmware import golden
+from impctl.firmware.hardware import DAC_ZERO
 from impctl.protocol.codec import params_from_command
 from impctl.protocol.dbc import AXES
 from impctl.reference.command import ImpedanceCommand
@@ -37,5 +38,5 @@ class GoldenLaw:
             dq = golden.s16(counts[n - 1] - last[n - 1])
             inp = golden.TickInputs(counts[0], counts[1], counts[2], dq, self._prev[n - 1])
             self._prev[n - 1] = golden.tick(n, inp, params, self.c).counts
-            out.append(self._prev[n - 1] * self.arm.torque_limits[n - 1] / 2048)
+            out.append(self._prev[n - 1] * self.arm.torque_limits[n - 1] / DAC_ZERO)
         return np.array(out)

@@ -39,7 +39,71 @@ def bench(rate_hz: int = DEFAULT_RATE_HZ, seconds: float = 1.0, cores: tuple[str
             "armed_at_end": all(not b.read_ram(r.rig.fw.image.symbols["safe"], 1)[0]
                                 for b in r.rig.boards.values()),
         }
+        raw = raw_core_speed(core, rate_hz)
+        out["cores"][core]["raw_t_states_per_s"] = raw
+        out["cores"][core]["ceiling_real_time_factor"] = raw / (len(r.rig.boards)
+                                                                * r.rig.clock_hz)
     return out
+
+
+def raw_core_speed(core: str, rate_hz: int = DEFAULT_RATE_HZ, t_states: int = 2_000_000) -> float:
+    """T-states per wall second of ``core`` on the firmware's own arithmetic with no Python
+    around it (the physical limit of the rig on that core): a loop in RAM that calls the axis
+    firmware's ``mul16s`` and ``sin17`` on changing operands, run for ``t_states`` (the C++
+    core in 50 000-T runs; z80-python, a Python core, in its own step loop)."""
+    from impctl.firmware import hardware as hw
+
+    fw = cached("axis", rate_hz)
+    sym = fw.image.symbols
+    loop, var = hw.RAM_START + 0x100, hw.RAM_START + 0x200
+    lo, hi = var & 0xFF, var >> 8
+    code = bytes([0x2A, lo, hi, 0x23, 0x22, lo, hi,  # ld hl,(var); inc hl; ld (var),hl
+                  0x11, 0x34, 0x12,  # ld de,1234h
+                  0xCD, sym["mul16s"] & 0xFF, sym["mul16s"] >> 8,  # call mul16s
+                  0x2A, lo, hi,  # ld hl,(var)
+                  0xCD, sym["sin17"] & 0xFF, sym["sin17"] >> 8,  # call sin17
+                  0x18, 0])  # jr loop (offset patched below)
+    code = code[:-1] + bytes([(-len(code)) & 0xFF])
+    if core == "z80":
+        import z80
+
+        m = z80.Z80Machine()
+        m.set_memory_block(0, fw.rom)
+        m.set_memory_block(loop, code)
+        m.pc, m.sp = loop, hw.STACK_TOP
+        done = 0
+        start = time.perf_counter()
+        while done < t_states:
+            before = m.frame_tick
+            m.ticks_to_stop = 50_000
+            m.run()
+            done += (m.frame_tick - before) % 100_000 or 50_000  # the frame counter wraps
+        return done / (time.perf_counter() - start)
+    from z80_python import Z80CPU
+
+    mem = bytearray(0x10000)
+    mem[: len(fw.rom)] = fw.rom
+    mem[loop : loop + len(code)] = code
+    cpu = Z80CPU(mem.__getitem__, mem.__setitem__)
+    cpu.pc, cpu.sp = loop, hw.STACK_TOP
+    done = 0
+    step = cpu.step
+    start = time.perf_counter()
+    while done < t_states:
+        done += step()
+    return done / (time.perf_counter() - start)
+
+
+def format_bench(r: dict) -> str:
+    lines = [f"the rig (three armed axis boards, bus, supervisor, plant) running figure3 at "
+             f"{r['rate_hz']} Hz for {r['simulated_s']:g} s simulated"]
+    for core, c in r["cores"].items():
+        lines.append(f"  {core:<11} {c['real_time_factor']:6.2f}x real time  "
+                     f"{c['t_states_per_s'] / 1e6:6.1f} M T-states/s  "
+                     f"({c['overruns']} overruns); the core alone "
+                     f"{c['raw_t_states_per_s'] / 1e6:.1f} M T-states/s on the firmware's "
+                     f"arithmetic, {c['ceiling_real_time_factor']:.1f}x for three boards")
+    return "\n".join(lines)
 
 
 def _rss_mb() -> float:

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from functools import cache
 
 import z80
+from impctl.firmware.hardware import RAM_SIZE, RAM_START
 from z80_python import Z80CPU
 
 HALT_OPCODE = 0x76
@@ -178,16 +179,17 @@ class CppCore(Core):
         for a in self._halts:
             m.set_breakpoint(a)
         # Where the CPU may come to accept interrupts: EI, RETN/RETI (which copy IFF2 to
-        # IFF1), and any address outside the ROM (code run from RAM is not scanned). An
+        # IFF1), and any address in RAM (code run from RAM is not scanned). An
         # operand or data byte that looks like one never stops the core: only an
         # instruction fetched at its address would.
         self._enables = {e.start() for e in re.finditer(_ENABLES, rom)}
         self._waiting = False
         self._rom_end = len(rom)
-        for a in sorted(self._enables):
+        # Code outside the ROM can only be in RAM: the core stores no write elsewhere (those
+        # go to the board's write hook), so the rest of the space stays zero, NOPs.
+        ram = range(RAM_START, RAM_START + RAM_SIZE)
+        for a in (*sorted(self._enables), *ram):
             m.set_breakpoint(a)
-        # set_breakpoint(a) is mark_addr(a, _BREAKPOINT_MARK): the range in one call
-        m.mark_addrs(self._rom_end, 0x10000 - self._rom_end, m._BREAKPOINT_MARK)
 
     def request_stop(self) -> None:
         super().request_stop()

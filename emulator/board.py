@@ -157,15 +157,14 @@ class Board:
         return 0xFF
 
     def _out(self, port: int, value: int) -> None:
-        t = self.core.io_time()
         if port == P["PORT_DAC_LO"]:
             self._dac_lo = value
         elif port == P["PORT_DAC_HI"]:
             self.dac = ((value & 0x0F) << 8) | self._dac_lo
             self.dac_writes += 1
-            self.dac_history.append((t, self.dac))
+            self.dac_history.append((self.core.io_time(), self.dac))
         elif port == P["PORT_WDT"]:
-            self.last_kick = t
+            self.last_kick = self.core.io_time()
         elif port == P["PORT_TICK_DONE"]:
             self._done = True
             self.core.request_stop()
@@ -183,8 +182,10 @@ class Board:
             self.can.tx_data[port - P["PORT_CAN_TX_DATA"]] = value
         elif P["PORT_CAN_FILT"] <= port < P["PORT_CAN_FILT"] + 5:
             self.can.write_filter(port - P["PORT_CAN_FILT"], value)
-        for listen in self.io_listeners:
-            listen(t, port, value)
+        if self.io_listeners:
+            t = self.core.io_time()  # the I/O's date (the start of its instruction)
+            for listen in self.io_listeners:
+                listen(t, port, value)
 
     def _can_cmd(self, value: int) -> None:
         bits = hw.CAN_BITS

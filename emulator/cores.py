@@ -240,21 +240,17 @@ class CppCore(Core):
             self._sync()
             if events & self._BREAK:
                 pc = m.pc
-                if ((pc in self._enables or pc >= self._rom_end) and pc not in self._extra_breaks
-                        and m.memory[pc] != HALT_OPCODE):
-                    # not a stop of the board's: one instruction, as if none were set
-                    self._zero_frame()
-                    m.step_over_breakpoint()
-                    self._sync()
-                    if self._waiting:
-                        return  # the caller steps through an EI's shadow
-                    continue
-                if self.trace is not None:
-                    self.trace(pc, m.sp)
-                if m.memory[pc] == HALT_OPCODE and not m.halted:
-                    self._halt_since = self.t
-                m.step_over_breakpoint()
+                enable = pc in self._enables or pc >= self._rom_end
+                board_stop = pc in self._extra_breaks or m.memory[pc] == HALT_OPCODE
+                if board_stop:
+                    if self.trace is not None:
+                        self.trace(pc, m.sp)
+                    if m.memory[pc] == HALT_OPCODE and not m.halted:
+                        self._halt_since = self.t
+                m.step_over_breakpoint()  # (an enable alone: as if no breakpoint were set)
                 self._sync()
+                if enable and self._waiting:
+                    return  # the caller steps through an EI's shadow
 
     def run_until_accepting(self, deadline: int) -> None:
         # Interrupts can only become acceptable after an EI (one instruction later), a RETN

@@ -28,8 +28,8 @@ PROD_TO MACRO u, w, dst
         ld (dst+2), de
         ENDM
 
-; PROD_ACC u, w, op -- DE:HL = op(u w, v_t32): the product accumulated with the 32-bit value at
-;   v_t32 by add32m or sub32m (v_t32 minus the product).  clobbers: AF, BC
+; PROD_ACC u, w, op -- DE:HL = op(u w, v_t32), saturated to s32: with add32m the product plus
+;   the 32-bit value at v_t32, with sub32m the product minus it.  clobbers: AF, BC
 PROD_ACC MACRO u, w, op
         ld hl, (u)
         ld de, (w)

@@ -53,7 +53,6 @@ MQ_SUB  MACRO
         ENDM
 
 ; ---------------------------------------------------------------------------------------------
-; ---------------------------------------------------------------------------------------------
 ; mul16s -- signed 16 x 16 -> 32 multiply by signed quarter squares, registers and stack only
 ;   (re-entrant: an interrupt handler may call it).
 ;   a = 256 ah + al, b = 256 bh + bl with ah, bh signed and al, bl unsigned bytes:

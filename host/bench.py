@@ -39,10 +39,12 @@ def bench(rate_hz: int = DEFAULT_RATE_HZ, seconds: float = 1.0, cores: tuple[str
             "armed_at_end": all(not b.read_ram(r.rig.fw.image.symbols["safe"], 1)[0]
                                 for b in r.rig.boards.values()),
         }
+        # the cores skip halted time at almost no cost: the limit is the T-states run
+        run_t = sum(b.core.t - b.core.halted_now for b in r.rig.boards.values())
         raw = raw_core_speed(core, rate_hz)
+        out["cores"][core]["busy_fraction"] = run_t / (len(r.rig.boards) * r.rig.t)
         out["cores"][core]["raw_t_states_per_s"] = raw
-        out["cores"][core]["ceiling_real_time_factor"] = raw / (len(r.rig.boards)
-                                                                * r.rig.clock_hz)
+        out["cores"][core]["ceiling_real_time_factor"] = raw * sim / run_t
     return out
 
 
@@ -102,7 +104,8 @@ def format_bench(r: dict) -> str:
                      f"{c['t_states_per_s'] / 1e6:6.1f} M T-states/s  "
                      f"({c['overruns']} overruns); the core alone "
                      f"{c['raw_t_states_per_s'] / 1e6:.1f} M T-states/s on the firmware's "
-                     f"arithmetic, {c['ceiling_real_time_factor']:.1f}x for three boards")
+                     f"arithmetic: at most {c['ceiling_real_time_factor']:.1f}x for three "
+                     f"boards busy {100 * c['busy_fraction']:.0f} % of the time")
     return "\n".join(lines)
 
 

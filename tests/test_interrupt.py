@@ -41,3 +41,35 @@ def test_interrupted_run_leaves_complete_readable_logs(tmp_path, sig):
         db.decode_message(m.arbitration_id, bytes(m.data))
     assert frames[-1].timestamp <= report["duration_s"] + 0.1
     assert json.loads((out / "report.json").read_text())["interrupted"] == sig.name
+
+
+@pytest.mark.parametrize("core_name", ["z80", "z80-python"])
+@pytest.mark.parametrize("program, breaks", [
+    (bytes([0xF3, 0, 0, 0, 0xFB, 0x76]), set()),  # di; nop x3; ei; halt
+    (bytes([0xF3, 0, 0, 0, 0xFB, 0x76]), {4}),  # the same, a profiler's stop on the EI
+    (bytes([0xF3, 0, 0xFB, 0xFB, 0, 0x76]), {3}),  # ei; ei: the shadow starts again
+    (bytes([0xF3, 0, 0xDD, 0xFB, 0, 0x76]), {3}),  # a prefixed EI
+    (bytes([0xF3, 0, 0xFB, 0xF3, 0, 0xFB, 0, 0x76]), {5}),  # ei; di: not accepting yet
+])
+def test_the_free_run_to_an_accepting_boundary_stops_where_single_steps_do(core_name, program,
+                                                                          breaks):
+    """Where an interrupt is held off, ``run_until_accepting`` ends at the boundary (and with
+    the halted time) that one-instruction steps reach, whatever other stops are set."""
+    from impctl.emulator.cores import CORES
+
+    def make():
+        core = CORES[core_name](program + bytes(64), lambda a, v: None,
+                                lambda a: 0x8000 <= a < 0x9000, lambda p: 0xFF,
+                                lambda p, v: None)
+        if breaks and hasattr(core, "set_breakpoints"):
+            core.set_breakpoints(set(breaks))
+        return core
+
+    for deadline in (6, 20, 40, 200):
+        free, ref = make(), make()
+        free.run_until_accepting(deadline)
+        ref.run_until(ref.t)
+        while ref.t < deadline and not ref.accepts():
+            ref.run_until(ref.t)
+        assert (free.t, free.pc, free.halted_now, free.accepts()) == (
+            ref.t, ref.pc, ref.halted_now, ref.accepts())

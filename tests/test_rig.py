@@ -88,8 +88,10 @@ def test_bench_reports_both_cores(capsys):
     for c in r["cores"].values():
         assert c["real_time_factor"] > 0 and c["t_states_per_s"] > 0 and c["overruns"] == 0
         assert c["raw_t_states_per_s"] > 0
-        # three boards at 2 MHz cannot run faster than the bare core runs one firmware loop
-        assert c["ceiling_real_time_factor"] == pytest.approx(c["raw_t_states_per_s"] / 6e6)
+        # three boards cannot run faster than the bare core runs the T-states they execute
+        assert 0.3 < c["busy_fraction"] < 1
+        assert c["ceiling_real_time_factor"] == pytest.approx(
+            c["raw_t_states_per_s"] / (6e6 * c["busy_fraction"]), rel=0.05)
     assert main(["bench", "--rate", "25", "--seconds", "0.04", "--core", "z80"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert "figure3 at 25 Hz" in out[0] and out[1].split()[0] == "z80" and "x real time" in out[1]

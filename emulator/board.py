@@ -204,6 +204,7 @@ class Board:
             self.can.tx_busy_until = t + -(-bits_on_wire * self.config.clock_hz
                                            // self.config.bitrate)
             self._tx_irq_armed = True
+            self.core.request_stop()  # the run's next event is now this frame's end as well
             self.sent.append((t, msg))
             if self.on_transmit is not None:
                 self.on_transmit(msg, t)

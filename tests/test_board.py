@@ -234,3 +234,46 @@ def test_docs_board_is_rendered_from_the_board_contract():
     inside = doc.split("<!-- board-table:begin -->\n")[1].split("\n<!-- board-table:end -->")[0]
     assert inside == hardware.board_markdown()
     assert all(f"`{name}`" in inside for name in hardware.PORTS)
+
+
+TX_DONE_FIRMWARE = """
+        INCLUDE "impctl.inc"
+        ORG 0
+        di
+        ld sp, STACK_TOP
+        ld a, VECTOR_PAGE
+        ld i, a
+        im 2
+        ld a, CAN_IE_TX
+        out (PORT_CAN_IE), a
+        ld a, 1
+        out (PORT_CAN_TX_DLC), a
+        ld a, CAN_CMD_TX_SEND
+        out (PORT_CAN_CMD), a
+        ei
+spin:   jr spin
+isr_tx: out (PORT_WDT), a       ; the transmit-done interrupt kicks the watchdog
+        ei
+        reti
+isr_any:
+        ei
+        reti
+        ORG VECTOR_PAGE * 256
+        DW isr_any, isr_any, isr_tx
+"""
+
+
+@pytest.mark.parametrize("reference", [False, True])
+def test_a_transmit_done_interrupt_comes_when_the_frame_ends_on_the_wire(tmp_path, reference):
+    """A frame sent in the middle of a run makes its end an event of that run: the TX-done
+    interrupt is taken at the first boundary after it, not at the run's next stop."""
+    from impctl.firmware.build import user_firmware
+
+    src = tmp_path / "tx_done.asm"
+    src.write_text(TX_DONE_FIRMWARE)
+    board = Board(user_firmware(src, 50).rom,
+                  BoardConfig(rate_hz=50, reference_stepping=reference))
+    board.run_until(3000)
+    (sent_t, _), = board.sent
+    assert board.can.tx_busy_until < board.last_kick < board.can.tx_busy_until + 60
+    assert sent_t < board.can.tx_busy_until

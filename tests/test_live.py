@@ -16,7 +16,9 @@ import can
 import numpy as np
 import pytest
 from impctl.host import live
+from impctl.firmware.build import DEFAULT_RATE_HZ
 from impctl.host.cli import main
+from impctl.protocol.limits import render_limits
 from impctl.reference.command import ImpedanceCommand, isotropic
 
 TARGET = np.array([0.55, 0.10, 0.95])
@@ -73,7 +75,8 @@ def test_send_refuses_bad_input_naming_the_flag(capsys):
     assert main(["send", "--target", "0.5,0.1", "--interface", "virtual"]) == 2
     assert "--target: expected 3 values" in capsys.readouterr().err
     assert main(["send", "--target", "0.5,0.1,0.9", "--stiffness", "5000"]) == 2
-    assert "must sum to ≤ 500 N/m" in capsys.readouterr().err  # names the limit
+    k_max = render_limits(DEFAULT_RATE_HZ).k_max  # what the rig holds (impctl zwidth)
+    assert f"must sum to ≤ {k_max:g} N/m" in capsys.readouterr().err  # names the limit
     assert main(["send", "--target", "0.5,0.1,0.9", "--obstacle", "0.6,0,0.8,0.01,10"]) == 2
     assert "radius" in capsys.readouterr().err
 
@@ -466,7 +469,7 @@ def test_send_takes_k_as_one_three_or_six_values(capsys):
     base = ["send", "--target", "0.5,0.1,0.9", "--interface", "virtual", "--channel", channel]
     assert main([*base, "--stiffness", "100,200"]) == 2
     assert "--stiffness: one, three or six values, got 2" in capsys.readouterr().err
-    assert main([*base, "--stiffness", "400,400,400,300,0,0"]) == 2  # row sum 700 > 500
+    assert main([*base, "--stiffness", "400,400,400,300,0,0"]) == 2  # row sum 700: refused
     assert "N/m" in capsys.readouterr().err
     for k in ("300", "300,200,100", "300,300,300,50,-20,10"):  # accepted, then no rig: 3
         assert main([*base, "--stiffness", k, "--timeout", "0.2"]) == 3

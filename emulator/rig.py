@@ -3,7 +3,8 @@
 Time is the boards' T-state clock. The bus is modelled at its bitrate: a frame occupies it for
 its exact stuffed length, waits while the bus is busy, and reaches every other node when its
 transmission ends. Boards advance in slices of ``slice_t`` T-states, so a frame is delivered at
-most one slice late. Each control period the plant integrates with the torques the DACs hold;
+most one slice late (``BusModel.late_deliveries`` counts how often, ``late_t_max`` by how
+much). Each control period the plant integrates with the torques the DACs hold;
 the encoders are sampled from the plant. Every frame goes to a candump-format log through
 python-can's writer, and optionally onto a python-can bus for monitors.
 """
@@ -45,6 +46,11 @@ class BusModel:
         default_factory=list)
     """Called as observer(queued_t, start_t, end_t, sender, frame) for every frame the bus
     carries: when it was submitted, when its SOF went on the wire, when it ended."""
+    late_deliveries: int = 0
+    """Deliveries of a frame to a board whose clock had already passed the frame's end (the
+    lockstep's slices: that board takes it at its next step, up to a slice late)."""
+    late_t_max: int = 0
+    """The longest such delay, T-states."""
     tamper: Callable[[int, can.Message], can.Message | None] | None = None
     """Fault injection: maps each submitted frame (and its sender) to the frame the wire
     carries, or None to drop it."""
@@ -78,6 +84,9 @@ class BusModel:
         self.frames.append((end, sender, out))
         for node, board in self.nodes.items():
             if node != sender:
+                if board.t > end:
+                    self.late_deliveries += 1
+                    self.late_t_max = max(self.late_t_max, board.t - end)
                 board.deliver(out, at_t=end)
         for listen in self.listeners:
             listen(out)

@@ -109,6 +109,8 @@ def run(args: RunOptions) -> dict:
             "bus_load": rig.bus.busy_t / rig.t,
             "bitrate": rig.bitrate,
             "frames": len(rig.bus.frames),
+            "late_deliveries": rig.bus.late_deliveries,
+            "late_t_max": rig.bus.late_t_max,
             "overruns": sum(b.overruns for b in boards),
             "rx_lost": sum(b.can.lost for b in boards),
             "twin_latency": {"min": float(latency.min()), "max": float(latency.max())},
@@ -331,6 +333,9 @@ def format_report(r: dict) -> str:
             lines.append(f"  vs golden twin     {gold:9.2g} mm max  (integer law off the boards)")
         lines.append(f"  bus load           {r['bus_load'] * 100:9.2f} % of {r['bitrate'] / 1e6:g}"
                      f" Mbit/s ({r['frames']} frames, {r['rx_lost']} lost)")
+        if "late_deliveries" in r:
+            lines.append(f"  late deliveries    {r['late_deliveries']:9d} (a board past the frame's"
+                         f" end, by up to {r['late_t_max']} T: the lockstep's slices)")
         cy = r["cycles"]
         lines.append(f"  busy T per tick    budget {cy['budget_t']} T at {cy['rate_hz']} Hz")
         for a in cy["axes"]:

@@ -15,8 +15,8 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
-from impctl.host import live
 from impctl.firmware.build import DEFAULT_RATE_HZ
+from impctl.host import live
 from impctl.host.cli import main
 from impctl.protocol.limits import render_limits
 from impctl.reference.command import ImpedanceCommand, isotropic

@@ -166,3 +166,13 @@ def test_the_rig_is_the_golden_law_on_the_plant(capsys):
     r = json.loads(capsys.readouterr().out)
     assert r["max_deviation_from_golden_m"] < 1e-9
     assert r["max_deviation_from_float_m"] > 1e-4  # the twin that is not bit-exact does differ
+
+
+def test_the_lockstep_delivers_a_frame_at_most_one_slice_late_and_counts_it():
+    """Boards run slice by slice, one after another: a frame sent by a later board reaches an
+    earlier one, already at the slice's end, after the frame ended on the wire. The bus counts
+    those deliveries and their longest delay, which one slice bounds."""
+    r = run()
+    bus = r.rig.bus
+    assert 0 < bus.late_deliveries < 2 * len(bus.frames)  # some, not every delivery
+    assert 0 < bus.late_t_max <= r.rig.slice_t

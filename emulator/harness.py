@@ -236,7 +236,10 @@ class BoardsOnBus:
     def __init__(self, fw: Build, core: str = "z80", *, period_t: int | None = None,
                  clock_hz: int = hw.CLOCK_HZ, bitrate: int = 1_000_000, heartbeat: bool = True,
                  hb_offset_t: int | None = None, watchdog_resets: bool = False,
-                 slice_t: int | None = None) -> None:
+                 slice_t: int | None = None, boards: dict[int, Board] | None = None,
+                 bus=None) -> None:
+        """``boards`` and ``bus`` (a ``rig.BusModel``): schedule these instead of building
+        new ones (the rig's exact mode); their frames then go through the hold queue."""
         from impctl.protocol import dbc
 
         from .rig import SUPERVISOR, BusModel
@@ -246,14 +249,17 @@ class BoardsOnBus:
         self.clock_hz = clock_hz
         self.budget_t = round(clock_hz / fw.rate_hz)
         self.period_t = int(period_t or self.budget_t)
-        self.bus = BusModel(clock_hz, bitrate)
-        self.boards: dict[int, Board] = {}
-        for node in AXES:
-            cfg = BoardConfig(node_id=node, clock_hz=clock_hz, rate_hz=clock_hz / self.period_t,
-                              core=core, bitrate=bitrate, watchdog_resets=watchdog_resets)
-            b = Board(fw.rom, cfg)
+        self.bus = BusModel(clock_hz, bitrate) if bus is None else bus
+        if boards is None:
+            boards = {}
+            for node in AXES:
+                cfg = BoardConfig(node_id=node, clock_hz=clock_hz,
+                                  rate_hz=clock_hz / self.period_t, core=core, bitrate=bitrate,
+                                  watchdog_resets=watchdog_resets)
+                boards[node] = Board(fw.rom, cfg)
+        self.boards: dict[int, Board] = boards
+        for node, b in boards.items():
             b.on_transmit = lambda msg, t, n=node: self._transmitted(t, n, msg)
-            self.boards[node] = b
         if any(b.config.budget_t != self.period_t for b in self.boards.values()):
             raise ValueError(f"period of {self.period_t} T is not one the board's timer can run")
         self.bus.nodes = self.boards

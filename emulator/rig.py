@@ -119,6 +119,11 @@ class Rig:
     """The ROM the three boards run (None: the project's axis firmware for ``rate_hz``)."""
     reference_stepping: bool = False
     """The boards' slow reference stepping (``BoardConfig.reference_stepping``)."""
+    exact: bool = False
+    """Frames reach every board at their very end on the wire: the boards and the bus run in
+    the conservative lockstep of ``harness.BoardsOnBus`` (no board runs past the earliest
+    moment a frame not yet on the bus could reach it) instead of slice by slice; the plant
+    keeps its ``slice_t`` grid. ``bus.late_deliveries`` stays 0."""
 
     def __post_init__(self) -> None:
         fw = self.firmware or cached("axis", self.rate_hz)
@@ -134,6 +139,13 @@ class Rig:
             b.on_transmit = lambda msg, t, n=node: self.bus.submit(n, msg, t)
             self.boards[node] = b
         self.bus.nodes = self.boards
+        self._sched = None
+        if self.exact:
+            from .harness import BoardsOnBus
+
+            self._sched = BoardsOnBus(fw, self.core, clock_hz=self.clock_hz,
+                                      bitrate=self.bitrate, heartbeat=False,
+                                      boards=self.boards, bus=self.bus)
         self._sample_encoders()
         self.t = 0
         self.t0 = self.budget_t
@@ -149,8 +161,19 @@ class Rig:
 
     def send(self, frames: list[can.Message]) -> None:
         """The supervisor transmits now."""
+        if self._sched is not None:
+            self._sched.send(frames, at_t=self.t)
+            return
         for msg in frames:
             self.bus.submit(SUPERVISOR, msg, self.t)
+
+    def _run_boards(self, t_end: int) -> None:
+        """Every board (and the bus between them) to ``t_end``."""
+        if self._sched is not None:
+            self._sched.run_until(t_end)
+            return
+        for node in AXES:
+            self.boards[node].run_until(t_end)
 
     def boot(self, midway: Callable[[], None] | None = None,
              each_period: Callable[[], None] | None = None, until_committed: bool = False,
@@ -183,8 +206,7 @@ class Rig:
         """The boards (and the bus between them) in slices to ``t_end``, the plant held still."""
         while self.t < t_end:
             nxt = min(t_end, self.t + self.slice_t)
-            for node in AXES:
-                self.boards[node].run_until(nxt)
+            self._run_boards(nxt)
             self.t = nxt
 
     def step(self, midway: Callable[[], None] | None = None) -> None:
@@ -200,8 +222,7 @@ class Rig:
                 midway = None
             nxt = min(t_end, self.t + self.slice_t)
             tau = self.torques()
-            for node in AXES:
-                self.boards[node].run_until(nxt)
+            self._run_boards(nxt)
             self.plant.advance(tau, (nxt - self.t) / self.clock_hz)
             self._sample_encoders()
             self.t = nxt

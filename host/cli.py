@@ -686,6 +686,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--engine", choices=["rig", "float"], default="rig",
                    help="the rig (three emulated Z-80 axis boards on CAN, the float twin "
                         "beside it; default) or the float twin alone")
+    r.add_argument("--exact", action="store_true",
+                   help="every frame reaches the boards at its very end on the wire (a "
+                        "conservative lockstep, about half as fast) instead of up to one "
+                        "1 000-T slice late")
     r.add_argument("--interface", choices=list(INTERFACES), default=None,
                    help="also put every frame of the rig's bus on this python-can interface")
     r.add_argument("--channel", default=None,

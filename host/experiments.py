@@ -41,6 +41,8 @@ class RunOptions:
     vcd_to: float | None = None
     firmware: str | None = None
     """A user's own axis firmware source for the rig (None: the project's)."""
+    exact: bool = False
+    """Frames delivered at their very end on the wire (``Rig.exact``)."""
 
     @classmethod
     def of(cls, ns: object) -> RunOptions:
@@ -75,7 +77,7 @@ def run(args: RunOptions) -> dict:
                             mirror=mirror, progress=progress_bar(f"impctl run {sc.name}"),
                             on_period=rec.period if rec else None,
                             stop=lambda: sig["signal"] is not None, on_rig=on_rig,
-                            firmware=fw)
+                            firmware=fw, exact=args.exact)
         finally:
             if mirror is not None:
                 mirror.shutdown()
@@ -109,6 +111,7 @@ def run(args: RunOptions) -> dict:
             "bus_load": rig.bus.busy_t / rig.t,
             "bitrate": rig.bitrate,
             "frames": len(rig.bus.frames),
+            "exact": bool(args.exact),
             "late_deliveries": rig.bus.late_deliveries,
             "late_t_max": rig.bus.late_t_max,
             "overruns": sum(b.overruns for b in boards),
@@ -333,7 +336,10 @@ def format_report(r: dict) -> str:
             lines.append(f"  vs golden twin     {gold:9.2g} mm max  (integer law off the boards)")
         lines.append(f"  bus load           {r['bus_load'] * 100:9.2f} % of {r['bitrate'] / 1e6:g}"
                      f" Mbit/s ({r['frames']} frames, {r['rx_lost']} lost)")
-        if "late_deliveries" in r:
+        if r.get("exact"):
+            lines.append(f"  late deliveries    {r['late_deliveries']:9d} (--exact: every frame at"
+                         " its end on the wire)")
+        elif "late_deliveries" in r:
             lines.append(f"  late deliveries    {r['late_deliveries']:9d} (a board past the frame's"
                          f" end, by up to {r['late_t_max']} T: the lockstep's slices)")
         cy = r["cycles"]

@@ -34,17 +34,19 @@ def run_rig(sc: Scenario, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | No
             on_period: Callable[[closedloop.Trajectory, Rig], None] | None = None,
             stop: Callable[[], bool] | None = None,
             on_rig: Callable[[Rig], None] | None = None,
-            firmware: Build | None = None, reference_stepping: bool = False) -> RigRun:
+            firmware: Build | None = None, reference_stepping: bool = False,
+            exact: bool = False) -> RigRun:
     """Run ``sc`` with the emulated boards in the loop; the same bookkeeping as the float twin.
     ``mirror`` (a python-can bus) receives a copy of every frame as it ends on the wire;
     ``fault(rig, supervisor, k)`` runs before boot (k = −1) and at the start of every period
     k (fault injection); ``on_period(traj, rig)`` after every period; the run ends early when
     ``stop()`` turns true; ``on_rig(rig)`` runs as soon as the rig exists, before it powers up
     (instruments: waveforms); ``firmware``: the boards' ROM (None: the project's);
-    ``reference_stepping``: the boards' slow reference stepping (``Rig.reference_stepping``)."""
+    ``reference_stepping``: the boards' slow reference stepping (``Rig.reference_stepping``);
+    ``exact``: frames delivered at their very end on the wire (``Rig.exact``)."""
     plant = Plant(wall=sc.wall, q=joints_for(sc.start))
     rig = Rig(plant, rate_hz=rate_hz, core=core, firmware=firmware,
-              reference_stepping=reference_stepping)
+              reference_stepping=reference_stepping, exact=exact)
     if on_rig is not None:
         on_rig(rig)
     if mirror is not None:

@@ -176,3 +176,24 @@ def test_the_lockstep_delivers_a_frame_at_most_one_slice_late_and_counts_it():
     bus = r.rig.bus
     assert 0 < bus.late_deliveries < 2 * len(bus.frames)  # some, not every delivery
     assert 0 < bus.late_t_max <= r.rig.slice_t
+
+
+def test_the_exact_rig_delivers_every_frame_at_its_end_and_steps_free_the_same(capsys):
+    """``exact``: the boards and the bus in the conservative lockstep, the plant on its grid:
+    no frame reaches a board late, the arm is still armed and on its way, and the free run to
+    an accepted interrupt is again the one-instruction reference, frame for frame."""
+    import json
+
+    from impctl.host.cli import main
+
+    sc = scenarios.figure3()
+    fast = run_rig(sc, duration_s=0.3, exact=True)
+    ref = run_rig(sc, duration_s=0.3, exact=True, reference_stepping=True)
+    assert fast.rig.bus.late_deliveries == 0 and len(fast.rig.bus.frames) > 100
+    assert _everything(fast) == _everything(ref)
+    sym = fast.rig.fw.image.symbols
+    assert all(b.read_ram(sym["safe"], 1)[0] == 0 and b.overruns == 0 and not b.faults
+               for b in fast.rig.boards.values())
+    assert main(["run", "figure3", "--exact", "--duration", "0.2", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["exact"] and r["late_deliveries"] == 0 and r["collisions"] == 0

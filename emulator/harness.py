@@ -10,6 +10,7 @@ import can
 from impctl.firmware import golden
 from impctl.firmware import hardware as hw
 from impctl.firmware.build import Build
+from impctl.protocol.bustiming import MIN_FRAME_BITS
 from impctl.protocol.dbc import AXES
 
 from .board import Board, BoardConfig
@@ -192,9 +193,6 @@ class AxisHarness:
 
 # -- three boards on the rig's bus -------------------------------------------------------------
 
-MIN_FRAME_BITS = 47
-"""The shortest frame CAN 2.0A allows on the wire (a remote or DLC-0 data frame without stuff
-bits: SOF, identifier, RTR, IDE, r0, DLC, CRC, delimiters, ACK, EOF, intermission)."""
 MAX_OVERSHOOT_T = 22 + 4
 """How far past its deadline a board may stop: the rest of the instruction under way (23 T at
 most) and a HALT stepped over at its breakpoint."""
@@ -268,7 +266,6 @@ class BoardsOnBus:
         self.slice_t = slice_t
         if slice_t is None and self.min_frame_t <= TRACED_OVERSHOOT_T:
             raise ValueError("bitrate too high for the lockstep at this clock: give slice_t")
-        self.late_deliveries = 0
         self.heartbeat = heartbeat
         self.hb_offset_t = self.period_t // 2 if hb_offset_t is None else int(hb_offset_t)
         self._hb_id = dbc.message("HEARTBEAT").frame_id
@@ -278,6 +275,12 @@ class BoardsOnBus:
         self._scheduled: list[tuple[int, int, can.Message]] = []  # (t, seq, frame), sorted
         self._held: list[tuple[int, int, int, can.Message]] = []  # (t, sender, seq, frame)
         self._seq = 0
+
+    @property
+    def late_deliveries(self) -> int:
+        """Frames that reached a board after its clock had passed their end (the bus counts
+        them: ``BusModel.late_deliveries``)."""
+        return self.bus.late_deliveries
 
     # -- time ------------------------------------------------------------------------------
     @property
@@ -347,10 +350,8 @@ class BoardsOnBus:
         for t, sender, _, msg in self._held:
             if t >= before:
                 break
-            end = self.bus.submit(sender, msg, t)
+            self.bus.submit(sender, msg, t)
             n += 1
-            self.late_deliveries += sum(1 for node, b in self.boards.items()
-                                        if node != sender and b.t > end)
         del self._held[:n]
 
     def _lookahead(self, b: Board) -> int:

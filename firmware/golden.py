@@ -102,7 +102,7 @@ def half_dif15(a: int, b: int) -> int:
 # ---- constants the firmware is built with ----------------------------------------------------
 # Their LSBs, from the one format table (formats.FORMATS): a build constant is the physical
 # value in the units of the product it enters, before that product's rounding.
-X_LSB = FORMATS["x"].scale  # base height, added to X = r·(…) in 2^-29 m
+X32_LSB = FORMATS["x"].scale  # base height, added to X = r·(…) in 2^-29 m
 F_LSB = FORMATS["f"].scale  # the sliding mass's weight, a force in 2^-7 N
 TAU_LSB = {1: FORMATS["tau32"].scale, 2: FORMATS["tau32"].scale,
            3: FORMATS["tau32"].scale / 2}  # τ32 (axis 3's a force, in 2^-22 N)
@@ -121,7 +121,7 @@ class AxisConstants:
 
     @property
     def h_q29(self) -> int:
-        return round(self.arm.base_height / X_LSB)
+        return round(self.arm.base_height / X32_LSB)
 
     @property
     def cw_q(self) -> int:

@@ -54,18 +54,23 @@ def raw_core_speed(core: str, rate_hz: int = DEFAULT_RATE_HZ, t_states: int = 2_
     firmware's ``mul16s`` and ``sin17`` on changing operands, run for ``t_states`` (the C++
     core in 50 000-T runs; z80-python, a Python core, in its own step loop)."""
     from impctl.firmware import hardware as hw
+    from impctl.firmware.assembler import Assembler
 
     fw = cached("axis", rate_hz)
     sym = fw.image.symbols
-    loop, var = hw.RAM_START + 0x100, hw.RAM_START + 0x200
-    lo, hi = var & 0xFF, var >> 8
-    code = bytes([0x2A, lo, hi, 0x23, 0x22, lo, hi,  # ld hl,(var); inc hl; ld (var),hl
-                  0x11, 0x34, 0x12,  # ld de,1234h
-                  0xCD, sym["mul16s"] & 0xFF, sym["mul16s"] >> 8,  # call mul16s
-                  0x2A, lo, hi,  # ld hl,(var)
-                  0xCD, sym["sin17"] & 0xFF, sym["sin17"] >> 8,  # call sin17
-                  0x18, 0])  # jr loop (offset patched below)
-    code = code[:-1] + bytes([(-len(code)) & 0xFF])
+    loop = hw.RAM_START + 0x100
+    code = Assembler().assemble_text(f"""
+        ORG {loop}
+loop:   ld hl, (var)
+        inc hl
+        ld (var), hl
+        ld de, 1234h
+        call {sym["mul16s"]}            ; mul16s
+        ld hl, (var)
+        call {sym["sin17"]}             ; sin17
+        jr loop
+var:    DW 0
+""", "raw_core_speed").binary(loop)
     if core == "z80":
         import z80
 

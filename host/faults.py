@@ -19,6 +19,7 @@ from impctl.firmware import safety
 from impctl.firmware.acceptance import REASONS
 from impctl.firmware.build import DEFAULT_RATE_HZ
 from impctl.protocol import dbc
+from impctl.protocol.bustiming import MIN_FRAME_BITS
 from impctl.reference import scenarios, spherical
 from impctl.reference.command import ImpedanceCommand, isotropic
 
@@ -145,7 +146,7 @@ class Flood(Fault):
         if k != self.fault_tick:
             return
         hold = round(FLOOD_S * rig.clock_hz)
-        frame_t = 47 * rig.clock_hz // rig.bitrate + 1  # DLC 0: 47 bits
+        frame_t = MIN_FRAME_BITS * rig.clock_hz // rig.bitrate + 1  # its DLC-0 frames
         start = rig.bus.hold(rig.t, hold)
         babble = can.Message(arbitration_id=0x000, data=b"", is_extended_id=False)
         for board in rig.boards.values():  # the axes' filters drop it: shown once

@@ -12,6 +12,10 @@ from functools import lru_cache
 
 DOMINANT, RECESSIVE = 0, 1
 
+MIN_FRAME_BITS = 47
+"""The shortest frame CAN 2.0A allows on the wire (a remote or DLC-0 data frame without stuff
+bits: SOF, identifier, RTR, IDE, r0, DLC, CRC, delimiters, ACK, EOF, intermission)."""
+
 TAIL_BITS = 1 + 2 + 7 + 3
 """CRC delimiter, ACK slot and delimiter, 7-bit end of frame, 3-bit intermission: not stuffed."""
 

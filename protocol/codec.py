@@ -24,7 +24,9 @@ from . import dbc, limits, paramset
 from .limits import DEFAULT_RATE_HZ
 
 ALIVE_MOD = 15  # profile 1: the counter runs 0..14
-X_LSB = dbc.lsb("CMD_X0", "X")  # m: equilibrium, obstacle centres, error clamp
+X_LSB = dbc.lsb("CMD_X0", "X")  # m: the equilibrium
+C_LSB = dbc.lsb("CMD_OBS0_C", "X")  # m: the obstacle centres
+ELIM_LSB = dbc.lsb("CMD_DAMP", "ELIM")  # m: the error clamp
 K_LSB = dbc.lsb("CMD_K_DIAG", "K11")  # N/m
 B_LSB = dbc.lsb("CMD_DAMP", "B")  # N·s/m
 F_LSB = dbc.lsb("CMD_FORCE", "FX")  # N
@@ -114,7 +116,7 @@ def params_from_command(cmd: ImpedanceCommand, rate_limit: int = 4095,
     f = np.asarray(cmd.force, float) + b * np.asarray(cmd.v0, float)
     p = paramset.ParamSet(
         x0=tuple(q14), k_diag=tuple(kq[:3]), k_off=tuple(kq[3:]), b=round(b / B_LSB),
-        elim=min(2047, round((cmd.error_limit or limits.ELIM_MAX) / X_LSB)),
+        elim=min(2047, round((cmd.error_limit or limits.ELIM_MAX) / ELIM_LSB)),
         force=tuple(round(v / F_LSB) for v in f), rate_limit=rate_limit,
         torque_limit=torque_limit,
     )
@@ -123,7 +125,7 @@ def params_from_command(cmd: ImpedanceCommand, rate_limit: int = 4095,
     cs, iotas, gains = [(0, 0, 0), (0, 0, 0)], [limits.hill_counts(limits.HILL_R[1], 0)[0]] * 2, \
         [0, 0]
     for i, ob in enumerate(cmd.obstacles):
-        cs[i] = tuple(max(-32768, min(32767, round(v / X_LSB))) for v in ob.centre)
+        cs[i] = tuple(max(-32768, min(32767, round(v / C_LSB))) for v in ob.centre)
         iotas[i], gains[i] = limits.hill_counts(ob.radius, ob.peak_force)
         flags |= paramset.FLAG_OBS0 << i
     p.obs_c, p.obs_iota, p.obs_gain, p.flags = (cs[0], cs[1]), tuple(iotas), tuple(gains), flags

@@ -127,3 +127,13 @@ def test_every_field_lies_where_the_firmware_reads_it():
     assert (at("O0I"), at("O1I"), at("O0G"), at("O1G")) == (22, 23, 24, 25)
     assert (at("RL"), at("TL")) == (26, 27)
     assert len(ofs) == sum(len(r) for r in RECORD_FIELDS)
+
+
+def test_no_frame_is_shorter_than_the_lookahead_assumes():
+    """The exact lockstep lets a board run MIN_FRAME_BITS past another party's earliest send:
+    every frame the bus can carry, data or remote, is at least that long on the wire."""
+    from impctl.protocol.bustiming import MIN_FRAME_BITS, frame_bits
+
+    shortest = min(frame_bits(i, b"", remote=remote) for i in range(0x800)
+                   for remote in (False, True))
+    assert MIN_FRAME_BITS <= shortest <= MIN_FRAME_BITS + 1

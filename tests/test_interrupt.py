@@ -55,12 +55,12 @@ def test_the_free_run_to_an_accepting_boundary_stops_where_single_steps_do(core_
                                                                           breaks):
     """Where an interrupt is held off, ``run_until_accepting`` ends at the boundary (and with
     the halted time) that one-instruction steps reach, whatever other stops are set."""
+    from impctl.emulator.board import Board
     from impctl.emulator.cores import CORES
 
     def make():
-        core = CORES[core_name](program + bytes(64), lambda a, v: None,
-                                lambda a: 0x8000 <= a < 0x9000, lambda p: 0xFF,
-                                lambda p, v: None)
+        core = CORES[core_name](program + bytes(64), lambda a, v: None, Board._writable,
+                                lambda p: 0xFF, lambda p, v: None)
         if breaks and hasattr(core, "set_breakpoints"):
             core.set_breakpoints(set(breaks))
         return core

@@ -50,7 +50,8 @@ def bench(rate_hz: int = DEFAULT_RATE_HZ, seconds: float = 1.0, cores: tuple[str
 
 def raw_core_speed(core: str, rate_hz: int = DEFAULT_RATE_HZ, t_states: int = 2_000_000) -> float:
     """T-states per wall second of ``core`` on the firmware's own arithmetic with no Python
-    around it (the physical limit of the rig on that core): a loop in RAM that calls the axis
+    around it (an estimate of the rig's physical limit on that core, for this instruction
+    mix): a loop in RAM that calls the axis
     firmware's ``mul16s`` and ``sin17`` on changing operands, run for ``t_states`` (the C++
     core in 50 000-T runs; z80-python, a Python core, in its own step loop)."""
     from impctl.firmware import hardware as hw
@@ -109,7 +110,7 @@ def format_bench(r: dict) -> str:
                      f"{c['t_states_per_s'] / 1e6:6.1f} M T-states/s  "
                      f"({c['overruns']} overruns); the core alone "
                      f"{c['raw_t_states_per_s'] / 1e6:.1f} M T-states/s on the firmware's "
-                     f"arithmetic: at most {c['ceiling_real_time_factor']:.1f}x for three "
+                     f"arithmetic: about {c['ceiling_real_time_factor']:.1f}x for three "
                      f"boards busy {100 * c['busy_fraction']:.0f} % of the time")
     return "\n".join(lines)
 

@@ -132,8 +132,7 @@ set_a           EQU RAM_START + 0x100   ; three parameter sets of PARAM_SIZE byt
 set_b           EQU set_a + PARAM_SIZE
 set_c           EQU set_b + PARAM_SIZE
 rx_part         EQU set_c + PARAM_SIZE  ; 3 x 8 bytes: PARTIAL frames of axes 1..3, this tick
-raw_mask        EQU rx_part + 24        ; byte: partial frames received this tick (bit n-1)
-v_t3            EQU rx_part + 25        ; 3 x s32: k_ij (e_i + e_j) (law_part, STIFF_AXIS)
+v_t3            EQU rx_part + 24        ; 3 x s32: k_ij (e_i + e_j) (law_part, STIFF_AXIS)
 cq_buf          EQU v_t3 + 12           ; CQ_DEPTH x 10 bytes: queued command frames (k, DLC, data)
 cq_head         EQU cq_buf + 10 * CQ_DEPTH ; byte: next entry cmd_step takes
 cq_tail         EQU cq_head + 1         ; byte: next entry the receive interrupt fills
@@ -305,7 +304,6 @@ main_tick:
 tick:
         xor a
         ld (part_mask), a               ; this tick's partials are still to come
-        ld (raw_mask), a
         ; age every axis's state first (saturating at 255): this tick's frames arrive after it
         ld hl, rx_age
         ld b, 3
@@ -392,7 +390,7 @@ tick_slot:
         ld (arm_req), a                 ; a re-arm, if this tick finds nothing wrong
 tick_no_swap:
         ei
-        call law_own                    ; the own joint's sin and cos, while the others come
+        call law_own                    ; what the own joint gives, while the others come
         ; wait for this tick's joint states of the other axes, at most WAIT_LOOPS polls
         ; (about 2000 T): an axis that stays silent leaves its last state, with its age
         ld b, WAIT_LOOPS
@@ -428,11 +426,11 @@ tick_armed:
         ld a, (axis_no)
         cp STIFF_AXIS
         call nz, law_pre                ; the hill axes: while the stiffness share is coming
-tick_pwait:                             ; the other axes' partials of this tick, until the
-        call part_check                 ; deadline
         ld a, (part_need)
         ld b, a
-        ld a, (part_mask)
+        ld de, PART_DEADLINE
+tick_pwait:                             ; the other axes' partials of this tick (checked by
+        ld a, (part_mask)               ; the receive interrupt), until the deadline
         and b
         cp b
         jr z, tick_sum
@@ -440,7 +438,6 @@ tick_pwait:                             ; the other axes' partials of this tick,
         ld l, a
         in a, (PORT_TICK_TIME_HI)
         ld h, a
-        ld de, PART_DEADLINE
         or a
         sbc hl, de
         jr c, tick_pwait
@@ -541,85 +538,6 @@ sf_latch:
         ld a, (safe)
         or b
         ld (safe), a
-        ret
-
-; ---------------------------------------------------------------------------------------------
-; part_check -- the E2E check of the PARTIAL frames that arrived and are not checked yet: CRC-8
-; over (id, data 0..6) and TICK equal to the TICK of the sender's latest JOINT_STATE taken, or
-; to that TICK plus the state's age (the axes tick together: a state of this tick that was
-; refused or lost leaves the sender's tick known). A good
-; one sets its part_mask bit; a bad one clears its raw_mask bit (a later frame may replace it).
-;   in: raw_mask, part_mask, rx_part, js_tick, rx_age;  out: part_mask, raw_mask
-;   clobbers: AF, BC, DE, HL;  T-states: about 60 with nothing new, 330 per frame checked
-; ---------------------------------------------------------------------------------------------
-part_check:
-        ld a, (part_mask)
-        ld b, a
-        ld a, (raw_mask)
-        xor b                           ; received, not yet accepted (part is within raw)
-        ret z
-        ld c, 0                         ; C = n - 1
-        ld d, 1                         ; D = its bit
-pc_axis:
-        rrca
-        jr nc, pc_next
-        push af
-        push bc
-        push de
-        ld a, c                         ; check slot n - 1
-        add a, a
-        add a, a
-        add a, a
-        ld e, a
-        ld d, 0
-        ld hl, rx_part
-        add hl, de                      ; HL -> slot
-        ld e, c
-        push hl
-        ld hl, crc_ids + 3              ; the CRC starts after PARTIAL_n's identifier
-        add hl, de
-        ld a, (hl)
-        pop hl
-        call crc8_partial
-        cp (hl)                         ; CRC (HL -> byte 7)
-        pop de
-        pop bc
-        jr nz, pc_bad
-        dec hl                          ; TICK: of the sender's latest state taken, or
-        push bc                         ; that TICK + the state's age (the axes tick
-        ld b, 0                         ; together: this tick's state was refused or lost)
-        ld e, (hl)
-        ld hl, js_tick
-        add hl, bc
-        ld a, (hl)
-        cp e
-        jr z, pc_tick
-        ld hl, rx_age
-        add hl, bc
-        add a, (hl)
-        cp e
-pc_tick:
-        pop bc
-        jr nz, pc_bad
-        ld a, (part_mask)
-        or d
-        ld (part_mask), a
-        jr pc_done
-pc_bad:
-        di                              ; the ISR sets raw bits too
-        ld a, d
-        cpl
-        ld hl, raw_mask
-        and (hl)
-        ld (hl), a
-        ei
-pc_done:
-        pop af
-pc_next:
-        inc c
-        sla d
-        bit 3, d
-        jr z, pc_axis
         ret
 
 ; PART_WORD off -- the word at v_part + off into tx_buf + off and at (DE), the own slot; on exit
@@ -780,6 +698,96 @@ send_e2e:
         ld b, DLC_AXIS_E2E
         jp can_send
 
+; RX_STATE n -- the receive interrupt's JOINT_STATE_n (C = DLC): its DLC, CRC-8 read straight
+;   from the controller's data ports and a TICK other than the last one taken, then
+;   rx_pos[n] = POSITION, js_tick[n] = TICK, rx_age[n] = 0; else js_bad counts it (a remote
+;   frame is ignored).  clobbers: AF, DE, HL (the alternate set)
+RX_STATE MACRO n
+        bit 7, c
+        jp nz, rx_pop                   ; a remote frame: not a state, ignored
+        ld a, c
+        cp DLC_JOINT_STATE
+        jp nz, rx_js_bad
+        ld a, (crc_ids + n - 1)         ; the CRC register after the identifier
+        ld d, crc_table >> 8
+        ld c, PORT_CAN_RX_DATA
+        REPT OFS_JOINT_STATE_CRC        ; the bytes before the CRC, from the ports through it
+        in e, (c)
+        xor e
+        ld e, a
+        ld a, (de)
+        inc c
+        ENDM
+        xor 0FFh
+        in e, (c)
+        cp e
+        jp nz, rx_js_bad
+        in a, (PORT_CAN_RX_DATA + OFS_JOINT_STATE_TICK)
+        ld hl, js_tick + n - 1
+        cp (hl)
+        jp z, rx_js_bad                 ; the TICK it took last: not a new state
+        ld (hl), a
+        xor a
+        ld (rx_age + n - 1), a
+        ld hl, rx_pos + 2 * (n - 1)
+        in a, (PORT_CAN_RX_DATA + OFS_JOINT_STATE_POSITION)
+        ld (hl), a
+        inc hl
+        in a, (PORT_CAN_RX_DATA + OFS_JOINT_STATE_POSITION + 1)
+        ld (hl), a
+        jp rx_pop
+        ENDM
+
+; RX_PARTIAL n -- the receive interrupt's PARTIAL_n (C = DLC), checked from the controller's
+;   ports as it is copied into slot n - 1 of rx_part: DLC 8, TICK of the sender's latest state
+;   taken or that TICK plus the state's age (the axes tick together: a state of this tick
+;   refused or lost leaves the sender's tick known), CRC-8 over (id, data 0..6, u_crc: a share
+;   of another set fails). The first good one of a tick sets bit n - 1 of part_mask; the rest
+;   are ignored.  clobbers: AF, BC, DE, HL (the alternate set)
+RX_PARTIAL MACRO n
+        LOCAL tick_ok
+        ld a, c
+        cp DLC_PARTIAL
+        jp nz, rx_pop                   ; not a partial this firmware sent: ignored
+        ld a, (part_mask)
+        and 1 << (n - 1)
+        jp nz, rx_pop                   ; this tick's partial of axis n is here already
+        ld a, (rx_age + n - 1)
+        ld b, a                         ; B = the age of the sender's state
+        in a, (PORT_CAN_RX_DATA + 6)
+        ld hl, js_tick + n - 1
+        sub (hl)                        ; TICK - the state's TICK: 0 or the age
+        jr z, tick_ok
+        cp b
+        jp nz, rx_pop
+tick_ok:
+        ld a, (crc_ids + 3 + n - 1)     ; the CRC register after PARTIAL_n's identifier
+        ld hl, rx_part + 8 * (n - 1)
+        ld d, crc_table >> 8
+        ld c, PORT_CAN_RX_DATA
+        REPT 7                          ; CRC over data 0..6, each byte into the slot
+        in e, (c)
+        ld (hl), e
+        inc hl
+        xor e
+        ld e, a
+        ld a, (de)
+        inc c
+        ENDM
+        ld hl, u_crc
+        xor (hl)
+        ld e, a
+        ld a, (de)
+        xor 0FFh
+        in e, (c)
+        cp e
+        jp nz, rx_pop
+        ld a, (part_mask)               ; good: this tick's share of axis n
+        or 1 << (n - 1)
+        ld (part_mask), a
+        jp rx_pop
+        ENDM
+
 ; ---------------------------------------------------------------------------------------------
 ; isr_can_rx -- CAN receive: the frame at the head of the RX FIFO (the interrupt stays asserted
 ; while the FIFO holds frames, so each frame has its own entry). It works in the alternate
@@ -788,7 +796,9 @@ send_e2e:
 ;   JOINT_STATE_n (n = 1..3): its DLC, CRC-8 (read straight from the controller's data ports)
 ;     and a TICK other than the last one taken: rx_pos[n] = POSITION, js_tick[n], rx_age[n] = 0;
 ;     else js_bad counts it and the last good state stays (and ages)
-;   PARTIAL_n: the first of a tick, DLC 8, raw into slot n - 1 of rx_part (part_check checks it)
+;   PARTIAL_n: DLC 8, CRC-8 over (id, data 0..6, u_crc) and TICK the sender's tick now (the
+;     TICK of its latest state taken plus that state's age): copied into slot n - 1 of rx_part
+;     while it is checked; the first good one of a tick sets bit n - 1 of part_mask
 ;   CMD record k or COMMIT (data frames): queued for cmd_step (k, DLC, data)
 ;   PING (DLC 1, TARGET 0 or ours): ping_pending
 ;   anything else, remote frames included: popped and ignored
@@ -806,13 +816,19 @@ isr_can_rx:
         or a
         jp nz, rx_high
         in a, (PORT_CAN_RX_IDL)
-        sub ID_JOINT_STATE_BASE + 1
-        cp 3
-        jr c, rx_state
-        sub ID_PARTIAL_BASE - ID_JOINT_STATE_BASE
-        cp 3
-        jp c, rx_partial
-        cp (ID_HEARTBEAT - ID_PARTIAL_BASE - 1) & 0FFh
+        sub ID_JOINT_STATE_BASE + 1     ; each sender's state and partial have their own path
+        jp z, rx_state1
+        dec a
+        jp z, rx_state2
+        dec a
+        jp z, rx_state3
+        sub ID_PARTIAL_BASE - ID_JOINT_STATE_BASE - 2
+        jp z, rx_part1
+        dec a
+        jp z, rx_part2
+        dec a
+        jp z, rx_part3
+        cp (ID_HEARTBEAT - ID_PARTIAL_BASE - 3) & 0FFh
         jp nz, rx_pop
         bit 7, c                        ; ---- HEARTBEAT: the supervisor is alive
         jp nz, rx_pop
@@ -847,89 +863,24 @@ rx_hb_counted:
         jp z, rx_pop
         ld (activate), a                ; the committed set takes effect at the next tick
         jp rx_pop
-rx_state:                               ; ---- JOINT_STATE_n, A = n - 1
-        bit 7, c
-        jp nz, rx_pop                   ; a remote frame: not a state, ignored
-        ld b, a
-        ld a, c
-        cp DLC_JOINT_STATE
-        jr nz, rx_js_bad
-        ld hl, crc_ids                  ; the CRC register after the identifier
-        ld e, b
-        ld d, 0
-        add hl, de
-        ld a, (hl)
-        ld d, crc_table >> 8
-        ld c, PORT_CAN_RX_DATA
-        REPT OFS_JOINT_STATE_CRC        ; the bytes before the CRC, from the ports through it
-        in e, (c)
-        xor e
-        ld e, a
-        ld a, (de)
-        inc c
-        ENDM
-        xor 0FFh
-        in e, (c)
-        cp e
-        jr nz, rx_js_bad
-        ld a, b                         ; a new TICK (all in RAM's first page: no carry)
-        add a, js_tick & 0FFh
-        ld l, a
-        ld h, js_tick >> 8
-        in a, (PORT_CAN_RX_DATA + OFS_JOINT_STATE_TICK)
-        cp (hl)
-        jr z, rx_js_bad                 ; the TICK it took last: not a new state
-        ld (hl), a
-        ld a, b
-        add a, rx_age & 0FFh
-        ld l, a
-        ld (hl), 0
-        ld a, b
-        add a, a
-        add a, rx_pos & 0FFh
-        ld l, a
-        in a, (PORT_CAN_RX_DATA + OFS_JOINT_STATE_POSITION)
-        ld (hl), a
-        inc l
-        in a, (PORT_CAN_RX_DATA + OFS_JOINT_STATE_POSITION + 1)
-        ld (hl), a
-        jp rx_pop
+rx_state1:
+        RX_STATE 1
+rx_state2:
+        RX_STATE 2
+rx_state3:
+        RX_STATE 3
 rx_js_bad:
         ld hl, js_bad
         inc (hl)
         jp nz, rx_pop
         dec (hl)                        ; saturates at 255
         jp rx_pop
-rx_partial:                             ; ---- PARTIAL_n, A = n - 1: the raw frame into slot
-        ld e, a                         ; n - 1 of rx_part (checked in the main line,
-        ld a, c                         ; part_check); the first of a tick only
-        cp DLC_PARTIAL
-        jp nz, rx_pop                   ; not a partial this firmware sent: ignored
-        ld d, 0
-        ld hl, part_bits
-        add hl, de
-        ld a, (hl)                      ; A = bit n - 1
-        ld hl, raw_mask
-        ld d, a
-        and (hl)
-        jp nz, rx_pop                   ; this tick's partial of axis n is already here
-        ld a, d
-        or (hl)
-        ld (hl), a
-        ld a, e
-        add a, a
-        add a, a
-        add a, a
-        ld l, a
-        ld h, 0
-        ld de, rx_part
-        add hl, de                      ; HL -> slot n - 1 (8 bytes)
-        ld c, PORT_CAN_RX_DATA
-        REPT 8                          ; (HL) = in (C), HL++: each data byte has its own port
-        ini
-        inc c
-        ENDM
-        jp rx_pop
+rx_part1:
+        RX_PARTIAL 1
+rx_part2:
+        RX_PARTIAL 2
+rx_part3:
+        RX_PARTIAL 3
 rx_high:                                ; ---- identifiers from 256: commands, PING
         bit 7, c
         jp nz, rx_pop                   ; remote frames are never taken
@@ -994,8 +945,6 @@ rx_exit:
         ei
         reti
 
-part_bits:                              ; bit n - 1 of a partial mask, n = 1..3
-        DB 1, 2, 4
 
 ; ---------------------------------------------------------------------------------------------
 ; cmd_step -- one step of command acceptance, in the main line between ticks: the frame at the

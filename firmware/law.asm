@@ -28,26 +28,61 @@ PROD_TO MACRO u, w, dst
         ld (dst+2), de
         ENDM
 
-; PROD_ACC u, w, op -- DE:HL = op(u w, v_t32), saturated to s32: with add32m the product plus
-;   the 32-bit value at v_t32, with sub32m the product minus it.  clobbers: AF, BC
-PROD_ACC MACRO u, w, op
+; ACC32 src, op -- DE:HL = sat32(DE:HL + the s32 at src) (op adc) or sat32(DE:HL - it) (op sbc),
+;   inline: the top word's overflow flag tells a sum that does not fit (add32_ovf).
+;   clobbers: AF, BC
+ACC32   MACRO src, op
+        ld bc, (src)
+        or a
+        op hl, bc
+        ex de, hl
+        ld bc, (src+2)
+        op hl, bc
+        ex de, hl
+        call pe, add32_ovf
+        ENDM
+
+; PROD_PUSH u, w -- the product of the words at u and w (mul16s) pushed, high word first.
+;   clobbers: AF, BC, DE, HL
+PROD_PUSH MACRO u, w
         ld hl, (u)
         ld de, (w)
         call mul16s
-        ld bc, v_t32
-        call op
+        push de
+        push hl
+        ENDM
+
+; PROD_POP u, w, op -- DE:HL = sat32(u w + the s32 PROD_PUSH left on the stack) (op adc) or
+;   sat32(u w - it) (op sbc), the s32 popped.  clobbers: AF, BC
+PROD_POP MACRO u, w, op
+        ld hl, (u)
+        ld de, (w)
+        call mul16s
+        pop bc
+        or a
+        op hl, bc
+        ex de, hl
+        pop bc
+        op hl, bc
+        ex de, hl
+        call pe, add32_ovf
         ENDM
 
 ; ---------------------------------------------------------------------------------------------
-; law_own -- sin and cos of this axis's own angle (axis 1: theta, axis 2: phi) from its own
-;   encoder count, before the other axes' states arrive; law_x computes the rest.
-;   in: rx_pos (own slot), axis_no;  out: v_sth, v_cth or v_sph, v_cph;  clobbers: AF, BC, DE, HL
+; law_own -- what this axis can form before the other axes' states arrive: the sin and cos
+;   of its own angle (axis 1: theta, axis 2: phi; law_x computes the rest), or on axis 3
+;   (STIFF_AXIS) what its stiffness share takes from the set in use alone (stiff_pre).
+;   in: rx_pos (own slot), axis_no, p_u;  out: v_sth, v_cth or v_sph, v_cph; axis 3: v_lim,
+;   v_a;  clobbers: AF, BC, DE, HL (axis 3: IX = p_u)
 ; ---------------------------------------------------------------------------------------------
 law_own:
         ld a, (axis_no)
         cp 2
         jr z, lo_ph
-        ret nc
+        jr c, lo_th
+        ld ix, (p_u)
+        jp stiff_pre
+lo_th:
         ld hl, (rx_pos)
         call sin16
         ld (v_sth), hl
@@ -68,8 +103,10 @@ lo_ph:
 ; law_x -- the geometry every axis needs: r, sin/cos of theta and phi, cos(phi) cos(theta),
 ;   cos(phi) sin(theta), r cos(phi) and X = L(q) (golden.geometry).
 ;   in:       in_th, in_ph, in_rho (joint counts), law_own's pair
-;   out:      v_r, v_sth, v_cth, v_sph, v_cph, v_cc, v_cs, v_x (3 x s32, Q3.29); r cos(phi)
-;             is formed by law_pre on axis 1, the only axis that needs it
+;   out:      v_r, v_sph, v_cc, v_cs, v_x (3 x s32, Q3.29) on every axis; v_sth, v_cth on
+;             axis 1 (its column), v_cph on axes 1 (its lever) and 2 (column, gravity), v_sc,
+;             v_ss on axis 2: what an axis does not use is left as it was; r cos(phi) is
+;             formed by law_pre on axis 1, the only axis that needs it
 ;   clobbers: AF, BC, DE, HL
 ;   T-states: see `impctl cycles` (routine "law_x")
 ; ---------------------------------------------------------------------------------------------
@@ -80,18 +117,15 @@ law_x:
         ld hl, 7FFFh
 law_r:
         ld (v_r), hl
-        ld a, (axis_no)                 ; law_own has the own angle's pair already
+        ld a, (axis_no)                 ; law_own has the own angle's pair already, and
+        dec a                           ; each axis forms only what it uses:
+        jr z, law_x_ph                  ; axis 1 both of phi (X, its lever r cos phi),
         dec a
-        jr z, law_x_ph
-        ld hl, (in_th)
+        jr z, law_x_pr                  ; axis 2 neither of theta (its column: sc, ss),
+        ld hl, (in_ph)                  ; axis 3 sin phi alone (X_z, its column)
         call sin16
-        ld (v_sth), hl
-        ld hl, (in_th)
-        call cos16
-        ld (v_cth), hl
-        ld a, (axis_no)
-        cp 2
-        jr z, law_x_pr
+        ld (v_sph), hl
+        jr law_x_pr
 law_x_ph:
         ld hl, (in_ph)
         call sin16
@@ -173,10 +207,8 @@ STIFF_ROW MACRO row, ta, tb
         ld hl, (v_a+row)
         ld de, (v_e+row)
         call mul16s
-        ld bc, v_t3+ta
-        call add32m
-        ld bc, v_t3+tb
-        call add32m
+        ACC32 v_t3+ta, adc
+        ACC32 v_t3+tb, adc
         call rnd14
         ld e, (ix+P_FORCE+row)
         ld d, (ix+P_FORCE+row+1)
@@ -184,12 +216,21 @@ STIFF_ROW MACRO row, ta, tb
         ld (v_part+row), hl
         ENDM
 
+; RND15_PART j -- v_part + 2 j = rnd15(the s32 at v_f32 + 4 j).  clobbers: AF, DE, HL
+RND15_PART MACRO j
+        ld hl, (v_f32+4*j)
+        ld de, (v_f32+4*j+2)
+        call rnd15
+        ld (v_part+2*j), hl
+        ENDM
+
 ; ---------------------------------------------------------------------------------------------
 ; law_part -- this axis's share of F (golden.partial): STIFF_AXIS the stiffness
 ;   K clamp(X0 - X), the commanded force and, with FLAG_GRAVITY, the sliding mass's weight
 ;   along z; HILL0_AXIS hill 0, HILL1_AXIS hill 1 (each only with its FLAG_OBS bit).
-;   in:       v_x (law_x), IX -> parameter set
-;   out:      v_part (3 x s16, 2^-7 N); STIFF_AXIS: v_e (2^-17 m), v_a, v_t3; hills: v_f32
+;   in:       v_x (law_x), IX -> parameter set; STIFF_AXIS: v_lim, v_a (stiff_pre, which
+;             law_own ran on the same set)
+;   out:      v_part (3 x s16, 2^-7 N); STIFF_AXIS: v_e (2^-17 m), v_t3; hills: v_f32
 ;   clobbers: AF, BC, DE, HL, IY
 ;   T-states: see `impctl cycles` (routine "law_part")
 ; ---------------------------------------------------------------------------------------------
@@ -199,6 +240,15 @@ law_part:
         jp z, lp_hill0
         cp HILL1_AXIS
         jp z, lp_hill1
+        jp lp_stiff
+
+; ---------------------------------------------------------------------------------------------
+; stiff_pre -- what the stiffness share takes from the parameter set alone, formed while the
+;   other axes' states are on their way (law_own): the error clamp in e's units and K's
+;   modified diagonal.
+;   in: IX -> parameter set;  out: v_lim, v_a (3 x s16);  clobbers: AF, DE, HL
+; ---------------------------------------------------------------------------------------------
+stiff_pre:
         ; the error clamp in e's units: E8 = 8 max(0, elim), at most 32767 (clamping X0 - X
         ; to +-elim << 15 and then rounding equals rounding and then clamping to +-E8: the
         ; rounding is monotonic and keeps multiples of 2^12)
@@ -217,6 +267,11 @@ law_lim8:
         add hl, hl
         add hl, hl
         ld (v_lim), hl
+        STIFF_A 0, 0, 2                 ; a_i = k_ii - k_ij - k_ik (golden.stiffness_force)
+        STIFF_A 2, 0, 4
+        STIFF_A 4, 2, 4
+        ret
+lp_stiff:
         ; e = clamp(rnd12(X0 - X)) (golden.clamped_error)
         ld l, (ix+P_X0)
         ld h, (ix+P_X0+1)
@@ -233,11 +288,8 @@ law_lim8:
         ld iy, v_x+8
         call err_j
         ld (v_e+4), hl
-        ; K e by six products (golden.stiffness_force): a_i = k_ii - k_ij - k_ik,
-        ; t_ij = k_ij (e_i + e_j), F_i = a_i e_i + t_ij + t_ik  (2^-21 N)
-        STIFF_A 0, 0, 2
-        STIFF_A 2, 0, 4
-        STIFF_A 4, 2, 4
+        ; K e by six products (golden.stiffness_force): with a_i = k_ii - k_ij - k_ik
+        ; (stiff_pre), t_ij = k_ij (e_i + e_j), F_i = a_i e_i + t_ij + t_ik  (2^-21 N)
         STIFF_T 0, 2, 0, 0
         STIFF_T 0, 4, 2, 4
         STIFF_T 2, 4, 4, 8
@@ -273,18 +325,9 @@ lp_hill1:
         add hl, de
         call obstacle
 lp_round:                               ; v_part = rnd15(v_f32)
-        ld iy, v_f32
-        call ld_acc
-        call rnd15
-        ld (v_part), hl
-        ld iy, v_f32+4
-        call ld_acc
-        call rnd15
-        ld (v_part+2), hl
-        ld iy, v_f32+8
-        call ld_acc
-        call rnd15
-        ld (v_part+4), hl
+        RND15_PART 0
+        RND15_PART 1
+        RND15_PART 2
         ret
 lp_clr:                                 ; v_f32 = 0 (the hill adds into it)
         ld hl, 0
@@ -388,23 +431,22 @@ law_out:
         cp 2
         jr z, out2
         jr nc, out3
-        PROD_TO v_sth, v_f, v_t32       ; ---- axis 1: p32 = c_th F_y - s_th F_x ----
-        PROD_ACC v_cth, v_f+2, sub32m
+        PROD_PUSH v_sth, v_f            ; ---- axis 1: p32 = c_th F_y - s_th F_x ----
+        PROD_POP v_cth, v_f+2, sbc
         jp out_d
 out2:                                   ; ---- axis 2: p32 = c_ph F_z - (sc F_x + ss F_y) ----
-        PROD_TO v_sc, v_f, v_t32        ; sc = sin phi cos theta, ss = sin phi sin theta
-                                        ; (law_x: the identities, no product of products)
-        PROD_ACC v_ss, v_f+2, add32m
-        ld (v_t32), hl
-        ld (v_t32+2), de
-        PROD_ACC v_cph, v_f+4, sub32m
+        PROD_PUSH v_sc, v_f             ; sc = sin phi cos theta, ss = sin phi sin theta
+        PROD_POP v_ss, v_f+2, adc       ; (law_x: the identities, no product of products)
+        push de
+        push hl
+        PROD_POP v_cph, v_f+4, sbc
         jp out_d
 out3:                                   ; ---- axis 3: p32 = cc F_x + cs F_y + s_ph F_z ----
-        PROD_TO v_cc, v_f, v_t32
-        PROD_ACC v_cs, v_f+2, add32m
-        ld (v_t32), hl
-        ld (v_t32+2), de
-        PROD_ACC v_sph, v_f+4, add32m
+        PROD_PUSH v_cc, v_f
+        PROD_POP v_cs, v_f+2, adc
+        push de
+        push hl
+        PROD_POP v_sph, v_f+4, adc
         jr out_d
 out_vert:                               ; F = (0, 0, Fz): p32 = 0, c_ph Fz or s_ph Fz
         ld a, (axis_no)
@@ -420,8 +462,7 @@ out_v2:
         ld de, (v_f+4)
         call mul16s
 out_d:                                  ; p32 -= the damping force
-        ld bc, v_dmp
-        call sub32m
+        ACC32 v_dmp, sbc
         ld a, (axis_no)
         cp 3
         jr z, law_tau                   ; axis 3: the force is its torque
@@ -435,8 +476,7 @@ out_d:                                  ; p32 -= the damping force
         ld hl, (v_r)
 out_lev:
         call mul16s
-        ld bc, v_grv
-        call add32m
+        ACC32 v_grv, adc
 law_tau:        ; to DAC counts
         ld (v_tau32), hl
         ld (v_tau32+2), de
@@ -641,6 +681,7 @@ add32m:
         ld d, a
 add32_v:
         ret po
+add32_ovf:                              ; DE:HL overflowed: saturate (the inline sums call it)
         bit 7, d                        ; overflow: the true sign is the opposite of D's
         ld hl, 0FFFFh
         ld de, 7FFFh

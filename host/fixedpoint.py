@@ -284,8 +284,11 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
         late += at_rate.pop("late_deliveries")
         rec = at_rate.pop("recorded", None)
         run, period = at_rate, budget
-        while any(a["overruns"] or a["ticks_done"] < ticks for a in run.values()
-                  if isinstance(a, dict)):
+        # a tick that overran, did not complete or ended on the safe set (an overrun in the
+        # warm-up puts the axes there, and a safe tick skips most of the law) is measured
+        # again in a stretched period
+        while any(a["overruns"] or a["ticks_done"] < ticks or a["safe"]
+                  for a in run.values() if isinstance(a, dict)):
             longest = max(max(a["all_busy"], default=budget) for a in run.values())
             if period >= 8 * budget and longest < period:
                 break  # the ticks fit this period and still do not complete: see "faults"
@@ -302,7 +305,8 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
         for n in AXES:
             a, r = run[n], at_rate[n]
             worst = max(a["busy"], default=0)
-            fits = r["overruns"] == 0 and r["ticks_overrun"] == 0 and worst <= budget
+            fits = r["overruns"] == 0 and r["ticks_overrun"] == 0 and not r["safe"] \
+                and worst <= budget
             entry = {"axis": n, "busy_t": busy_summary(a["busy"]), "utilization": worst / budget,
                      "fits": fits, "over_by_t": max(0, worst - budget),
                      "overruns": r["overruns"], "ticks_overrun": r["ticks_overrun"],

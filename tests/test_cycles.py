@@ -144,10 +144,13 @@ def _check_report(r):
             worst = a["busy_t"]["max"]
             assert 0 < a["busy_t"]["min"] <= worst
             assert a["over_by_t"] == max(0, worst - r["budget_t"])
-            assert a["fits"] == (a["overruns"] == 0 and worst <= r["budget_t"])
+            assert a["fits"] == (a["overruns"] == 0 and not a.get("safe_at_rate")
+                                 and worst <= r["budget_t"])
             assert a["measured_period_t"] % r["budget_t"] == 0
         stretched = {a["measured_period_t"] != r["budget_t"] for a in axes}
-        assert stretched == {any(a["overruns"] for a in axes)}
+        # measured again in a stretched period: a tick that overran at the rate, or ended on
+        # the safe set there (after an overrun in the warm-up)
+        assert stretched == {any(a["overruns"] or a.get("safe_at_rate") for a in axes)}
         assert "routines" in axes[1] and axes[1]["routines"]["tick"] > 0
     for a in r["workloads"]["worst+command"]:
         assert a["command_frames_in_tick"] == 1  # a record or a COMMIT, in every measured tick

@@ -23,6 +23,14 @@ CQ_OFFSET MACRO
         add hl, hl                      ; 10 i
         ENDM
 
+AGE_HL  MACRO                           ; (HL) + 1, saturating at 255;  clobbers: F
+        LOCAL aged
+        inc (hl)
+        jr nz, aged
+        dec (hl)
+aged:
+        ENDM
+
 CRC_HL  MACRO                           ; one CRC-8 step: A = crc_table[A xor (HL)], HL + 1
         xor (hl)                        ; (D = crc_table >> 8; clobbers E);  24 T
         inc hl
@@ -58,6 +66,8 @@ commits         EQU RAM_START + 0x19    ; byte: commits received
 activate        EQU RAM_START + 0x1A    ; byte: a HEARTBEAT asked to adopt it (HB_ACTIVATE)
 r_crc           EQU RAM_START + 0x1B    ; byte: SET_CRC of the latest committed set
 u_crc           EQU RAM_START + 0x1C    ; byte: SET_CRC of the set in use (in every partial's CRC)
+own_part        EQU RAM_START + 0x1D    ; word -> this node's slot of rx_part (init)
+age_max         EQU RAM_START + 0x1F    ; byte: the oldest state this tick used (safety)
 tx_buf          EQU RAM_START + 0x20    ; 8 bytes
 id_js           EQU RAM_START + 0x28    ; word: this node's JOINT_STATE identifier
 id_part         EQU RAM_START + 0x2A    ; word: its PARTIAL identifier
@@ -70,6 +80,8 @@ in_rho          EQU RAM_START + 0x34
 in_dq           EQU RAM_START + 0x36
 prev_counts     EQU RAM_START + 0x38
 sin_quad        EQU RAM_START + 0x3B
+own_age         EQU RAM_START + 0x3C    ; word -> this node's slot of rx_age (init)
+own_pos         EQU RAM_START + 0x3E    ; word -> this node's slot of rx_pos (init)
 v_r             EQU RAM_START + 0x40    ; law intermediates (golden.TickTrace names)
 v_sth           EQU RAM_START + 0x42
 v_cth           EQU RAM_START + 0x44
@@ -169,6 +181,29 @@ init_clr:
         in a, (PORT_NODE_ID)
         ld (node_id), a
         ld (axis_no), a
+        dec a                           ; this node's slots of rx_age and rx_pos (a node ID
+        cp 3                            ; outside 1..3 takes axis 1's)
+        jr c, init_slot
+        xor a
+init_slot:
+        ld c, a
+        ld b, 0
+        ld hl, rx_age
+        add hl, bc
+        ld (own_age), hl
+        ld hl, rx_pos
+        add hl, bc
+        add hl, bc
+        ld (own_pos), hl
+        ld a, c
+        add a, a
+        add a, a
+        add a, a
+        ld c, a
+        ld hl, rx_part
+        add hl, bc
+        ld (own_part), hl
+        ld a, (node_id)
         ld b, a
         ld a, 80h                       ; bits of the other two axes: 7 less bit (node - 1)
 init_need:
@@ -305,20 +340,14 @@ tick:
         xor a
         ld (part_mask), a               ; this tick's partials are still to come
         ; age every axis's state first (saturating at 255): this tick's frames arrive after it
-        ld hl, rx_age
-        ld b, 3
-tick_age:
-        inc (hl)
-        jr nz, tick_age_ok
-        dec (hl)
-tick_age_ok:
-        inc hl
-        djnz tick_age
+        ld hl, rx_age                   ; (RAM's first page: no carry out of L)
+        AGE_HL
+        inc l
+        AGE_HL
+        inc l
+        AGE_HL
         ld hl, hb_age
-        inc (hl)
-        jr nz, tick_hb_aged
-        dec (hl)
-tick_hb_aged:
+        AGE_HL
         in a, (PORT_ENC_LO)
         ld l, a
         in a, (PORT_ENC_HI)
@@ -330,21 +359,9 @@ tick_hb_aged:
         or a
         sbc hl, de
         ld (in_dq), hl
-        ; own position into its slot of rx_pos, age 0
-        ld a, (node_id)
-        dec a
-        cp 3
-        jr c, tick_slot
-        xor a
-tick_slot:
-        ld c, a
-        ld b, 0
-        ld hl, rx_age
-        add hl, bc
+        ld hl, (own_age)                ; own position into its slot of rx_pos, age 0
         ld (hl), 0
-        ld hl, rx_pos
-        add hl, bc
-        add hl, bc
+        ld hl, (own_pos)
         pop de
         ld (hl), e
         inc hl
@@ -485,7 +502,8 @@ tick_out:
 ; HB_BREAKS breaks of the heartbeat COUNTER sequence among the last eight heartbeats. A failed
 ; check adds its reason to `safe`; a set with FLAG_ARM adopted at this tick clears `safe` if
 ; every check passed.
-;   in: hb_age, rx_age, overruns, last_ovr, arm_req, hb_broken;  out: safe, last_ovr
+;   in: hb_age, rx_age, overruns, last_ovr, arm_req, hb_broken;  out: safe, last_ovr, age_max
+;   (the oldest of the three states, for AXIS_STATUS)
 ;   clobbers: AF, B, HL
 ;   T-states: about 240
 ; ---------------------------------------------------------------------------------------------
@@ -508,6 +526,7 @@ sf_age1:
         jr nc, sf_age2
         ld a, (hl)
 sf_age2:
+        ld (age_max), a
         cp STALE_TICKS + 1
         jr c, sf_fresh
         set 2, b                        ; SAFE_STALE
@@ -540,78 +559,52 @@ sf_latch:
         ld (safe), a
         ret
 
-; PART_WORD off -- the word at v_part + off into tx_buf + off and at (DE), the own slot; on exit
-;   HL -> its high byte there, DE = the word.  clobbers: HL, DE
-PART_WORD MACRO off
-        ld hl, (v_part+off)
-        ld (tx_buf+off), hl
-        ex de, hl
-        ld (hl), e
+; PART_SEAL off -- the word at v_part + off into tx_buf + off and at (HL), the own slot
+;   (HL + 2 on exit), the CRC-8 register A continued over its two bytes (D = crc_table >> 8).
+;   clobbers: BC, E
+PART_SEAL MACRO off
+        ld bc, (v_part+off)
+        ld (tx_buf+off), bc
+        ld (hl), c
         inc hl
-        ld (hl), d
+        ld (hl), b
+        inc hl
+        xor c
+        ld e, a
+        ld a, (de)
+        xor b
+        ld e, a
+        ld a, (de)
         ENDM
 
 ; ---------------------------------------------------------------------------------------------
 ; send_partial -- queue PARTIAL_<node>: v_part, the TICK of this tick's JOINT_STATE, CRC-8 SAE
-; J1850 over (id lo, id hi, data 0..6); and keep v_part in this axis's slot of rx_part.
-;   in: v_part, tick_count;  out: frame queued;  clobbers: AF, BC, DE, HL
+; J1850 over (id lo, id hi, data 0..6) and the in-use set's identity (u_crc) as a ninth byte,
+; so that a share of another set fails the receiver's check; and keep v_part in this axis's
+; slot of rx_part.
+;   in: v_part, tick_count, u_crc;  out: frame queued;  clobbers: AF, BC, DE, HL
 ; ---------------------------------------------------------------------------------------------
 send_partial:
-        ld a, (node_id)                 ; own slot of rx_part: 8 (node - 1)
-        dec a
-        add a, a
-        add a, a
-        add a, a
-        ld e, a
-        ld d, 0
-        ld hl, rx_part
-        add hl, de
-        ex de, hl                       ; DE -> own slot
-        PART_WORD 0
-        inc hl
-        ex de, hl
-        PART_WORD 2
-        inc hl
-        ex de, hl
-        PART_WORD 4
+        ld hl, (own_part)
+        ld d, crc_table >> 8
+        ld a, (ci_part)                 ; the CRC register after the identifier (crc_ids)
+        PART_SEAL 0
+        PART_SEAL 2
+        PART_SEAL 4
+        ld c, a
         ld a, (tick_count)
         ld (tx_buf + 6), a
-        ld a, (ci_part)
-        ld hl, tx_buf
-        call crc8_partial
+        xor c
+        ld e, a
+        ld a, (de)
+        ld hl, u_crc
+        xor (hl)
+        ld e, a
+        ld a, (de)
+        xor 0FFh
         ld (tx_buf + 7), a
         ld hl, (id_part)
         jp can_send_part
-
-; ---------------------------------------------------------------------------------------------
-; crc8_7 -- the CRC-8 SAE J1850 register continued over 7 data bytes (a frame's data 0..6).
-;   in: A = the register after the identifier (crc_ids: the two identifier bytes are the same
-;   every time, so their steps are done by the generator), HL -> the 7 bytes
-;   out: A = the register, not yet closed by the xorout (crc8_partial adds a byte, then closes
-;   it), HL -> the byte after them;  clobbers: AF, DE, HL;  T-states: 185 (RET included)
-; ---------------------------------------------------------------------------------------------
-crc8_7:
-        ld d, crc_table >> 8
-        REPT 7
-        CRC_HL
-        ENDM
-        ret
-
-; crc8_partial -- crc8_7 continued over the in-use set's identity (u_crc) as a ninth byte,
-; then closed (xorout FFh): a partial computed from another parameter set fails the check, so
-; the three shares of one F always come from the same set.
-;   in/out, clobbers: as crc8_7;  T-states: crc8_7's + 42
-crc8_partial:
-        call crc8_7
-        ld de, u_crc
-        ex de, hl
-        xor (hl)
-        ex de, hl
-        ld e, a
-        ld d, crc_table >> 8
-        ld a, (de)
-        xor 0FFh
-        ret
 
 ; safe_force -- v_f = the safe impedance's F (no stiffness, no hills, gravity on): the sliding
 ; mass's weight along z, which needs no other axis's partial (golden.safe_force).
@@ -629,16 +622,20 @@ safe_force:
 SUM_PART MACRO ofs
         ld hl, (rx_part+ofs)
         ld de, (rx_part+8+ofs)
-        call add_sat16
+        or a
+        adc hl, de
+        call pe, sat16_ovf
         ld de, (rx_part+16+ofs)
-        call add_sat16
+        or a
+        adc hl, de
+        call pe, sat16_ovf
         ld (v_f+ofs), hl
         ENDM
 
 ; ---------------------------------------------------------------------------------------------
 ; sum_partials -- v_f = sat16(sat16(P1 + P2) + P3) per component (golden.tick).
 ;   in: rx_part (all three slots);  out: v_f;  clobbers: AF, DE, HL
-;   T-states: about 450
+;   T-states: about 290
 ; ---------------------------------------------------------------------------------------------
 sum_partials:
         SUM_PART 0
@@ -649,7 +646,8 @@ sum_partials:
 ; ---------------------------------------------------------------------------------------------
 ; send_status -- queue AXIS_STATUS_<node>: the torque just written, the tick time at the DAC
 ; write, commits, overruns, the oldest other-axis state this tick used, the safe-state reasons.
-;   in: v_counts, commits, overruns, rx_age;  out: frame queued;  clobbers: AF, BC, DE, HL
+;   in: v_counts, commits, overruns, age_max (safety), safe;  out: frame queued
+;   clobbers: AF, BC, DE, HL
 ;   T-states: about 800 when the TX buffer is free
 ; ---------------------------------------------------------------------------------------------
 send_status:
@@ -663,18 +661,7 @@ send_status:
         ld (tx_buf + OFS_AXIS_STATUS_COMMITS), a
         ld a, (overruns)
         ld (tx_buf + OFS_AXIS_STATUS_OVERRUNS), a
-        ld hl, rx_age
-        ld a, (hl)
-        inc hl
-        cp (hl)
-        jr nc, st_age1
-        ld a, (hl)
-st_age1:
-        inc hl
-        cp (hl)
-        jr nc, st_age2
-        ld a, (hl)
-st_age2:
+        ld a, (age_max)
         ld (tx_buf + OFS_AXIS_STATUS_AGE_MAX), a
         ld a, (safe)
         ld (tx_buf + OFS_AXIS_STATUS_SAFE), a

@@ -389,8 +389,21 @@ law_dmp:
         ld l, (ix+P_B)
         ld h, (ix+P_B+1)
         call mul16s
+        ld a, d                         ; (b v) << 2, saturated: bits 31..29 all equal fit
+        add a, 20h
+        and 0C0h
+        jr z, dmp_fit
         ld b, 2
-        call shl_sat
+        call shl_sat                    ; saturates
+        jr dmp_st
+dmp_fit:
+        add hl, hl
+        rl e
+        rl d
+        add hl, hl
+        rl e
+        rl d
+dmp_st:
         ld (v_dmp), hl
         ld (v_dmp+2), de
         ld hl, 0
@@ -616,6 +629,7 @@ add_sat16:
         or a
         adc hl, de
         ret po
+sat16_ovf:                              ; HL + DE overflowed (the inline sums call it)
         ld hl, 7FFFh                    ; overflow: the sign of DE is the true sign
         bit 7, d
         ret z

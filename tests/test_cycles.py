@@ -175,11 +175,13 @@ def test_report_at_a_rate_that_does_not_fit(at_100):
     assert not r["fits"] and r["over_by_t"] > 0 and r["highest_rate_hz"] < 100
     assert "does not fit" in fixedpoint.format_cycles(r)
     for a in r["workloads"]["worst"]:
-        assert a["overruns"] > 0 and not a["fits"]
+        # at the rate each axis overran, or runs on the (lighter) safe set an overrun in the
+        # warm-up put it on
+        assert (a["overruns"] > 0 or a["safe_at_rate"]) and not a["fits"]
         if not a["faults"]:
             # the true work of a tick, beyond the period
             assert a["busy_t"]["min"] > r["budget_t"] and a["ticks_measured"] == r["ticks"]
-            assert a["ticks_overrun"] > 0  # an overrun puts the axis on its (lighter) safe set
+            assert a["ticks_overrun"] > 0 or a["safe_at_rate"]
 
 
 def test_the_same_rom_gives_the_same_ticks_whether_its_rate_fits_or_not(at_25):

@@ -57,6 +57,12 @@ _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 """A macro parameter or LOCAL name."""
 
 
+def _reserved(name: str) -> bool:
+    """An instruction, register, condition or directive name (lower case): never a symbol, a
+    macro parameter or a LOCAL label."""
+    return name in _MNEMONICS or name in _REGS or name in _CONDS or name in _DIRECTIVES
+
+
 class AsmError(Exception):
     """One or more ``file:line: message`` errors; no image was produced."""
 
@@ -214,6 +220,9 @@ class _Symbols:
     def define(self, name: str, value: int | None, pass_no: int, label: bool) -> None:
         """A label (at ``value``) or an EQU (``value`` None: not known yet in the first pass)."""
         key = name.lower()
+        if _reserved(key):
+            # other Z-80 assemblers (pasmo) refuse it, and an operand naming it is ambiguous
+            raise ExprError(f"'{name}' is an instruction or register name, not a symbol")
         if pass_no == 1 and (key in self.defined or (not label and key in self.labels)):
             raise ExprError(f"'{name}' is defined twice")
         if label and pass_no == 1:
@@ -361,8 +370,7 @@ class Assembler:
         for p in params:
             if not _NAME.fullmatch(p):
                 raise ExprError(f"macro parameter '{p}' is not a name")
-            if p.lower() in _MNEMONICS or p.lower() in _REGS or p.lower() in _CONDS or \
-                    p.lower() in _DIRECTIVES:
+            if _reserved(p.lower()):
                 # it would replace the instruction or register of that name in the body
                 raise ExprError(f"macro parameter '{p}' is an instruction or register name")
         self.macros[key] = Macro(name, params, tuple(body))
@@ -401,6 +409,9 @@ class Assembler:
                 for name in split_args(rest):
                     if not _NAME.fullmatch(name.strip()):
                         raise AsmError([f"{b.where()}: LOCAL name '{name}' is not a name"])
+                    if _reserved(name.strip().lower()):
+                        raise AsmError([f"{b.where()}: LOCAL name '{name.strip()}' is an "
+                                        "instruction or register name"])
                     subst[name.strip().lower()] = f"{name.strip()}._{self._expansions}"
                 continue
             text = b.text

@@ -112,9 +112,10 @@ rim:    ret nz                  ; outside (A >= 20h)
         jp done
         ENDM
 
-; HILL_F j, l_sat, l_add, l_over, l_next -- v_f32 + 4 j = sat32(v_f32 + 4 j + sat32((s d_j) << 3)),
-;   with the operands of s d_j in HL, DE (the rare saturations out of line: HILL_F_SLOW)
-HILL_F  MACRO j, l_sat, l_add, l_over, l_next
+; HILL_F j, l_sat, l_add -- v_f32 + 4 j = sat32((s d_j) << 3) (2^-22 N) and
+;   v_part + 2 j = rnd15 of it (2^-7 N), with the operands of s d_j in HL, DE (the rare
+;   saturation out of line: HILL_F_SLOW)
+HILL_F  MACRO j, l_sat, l_add
         call mul16s             ; s d_j (2^-19 N), |.| <= 2^30
         ld a, d
         add a, 10h
@@ -125,45 +126,39 @@ HILL_F  MACRO j, l_sat, l_add, l_over, l_next
         rl e
         rl d
         ENDM
-l_add:  ld bc, (v_f32+4*j)
-        add hl, bc
-        ld (v_f32+4*j), hl
-        ld hl, (v_f32+4*j+2)
-        adc hl, de
-        ld (v_f32+4*j+2), hl
-        jp pe, l_over            ; the sum overflowed
-l_next:
+l_add:  ld (v_f32+4*j), hl
+        ld (v_f32+4*j+2), de
+        call rnd15
+        ld (v_part+2*j), hl
         ENDM
 
-HILL_F_SLOW MACRO j, l_sat, l_add, l_over, l_next
+HILL_F_SLOW MACRO l_sat, l_add
 l_sat:  call ob_fsat
         jp l_add
-l_over: ld iy, v_f32+4*j
-        call ob_fover
-        jp l_next
         ENDM
 
 ; ---------------------------------------------------------------------------------------------
-; obstacle -- add one hill's force  s d,  s = gain (1 - |d|^2 iota)^2,  to v_f32, d = X - c.
-;   The hill's scalar s (2^-3 N/m) is formed once, so the force costs one multiply per axis.
-;   Bit for bit golden.obstacle_force, each component added to v_f32 with saturation:
+; obstacle -- one hill's force  s d,  s = gain (1 - |d|^2 iota)^2,  d = X - c, and its share
+;   of F rounded: the hill axis's partial (golden.partial). The hill's scalar s (2^-3 N/m) is
+;   formed once, so the force costs one multiply per axis. Bit for bit golden.obstacle_force:
 ;     d_j = rnd13(X_j - c_j << 15)  (2^-16 m; out if |X_j - c_j| >= 0.5 m),
 ;     d2 = sum d_j^2 (exact; out if >= 2^30), d2_16 = rnd13(d2) below 2^28, else rnd15(d2),
 ;     u = rnd10 / rnd8 of d2_16 iota (out unless 0 <= u < 32767), w = rnd15((32767 - u)^2),
-;     s = rnd14(gain w), v_f32[j] = sat32(v_f32[j] + sat32((s d_j) << 3)).
+;     s = rnd14(gain w), v_f32[j] = sat32((s d_j) << 3), v_part[j] = rnd15(v_f32[j]).
 ;   The three d_j^2 and om^2 are sq16's three table squares inline (the running sum d2 on the
 ;   stack, d_2 squared first from the register it was formed in); only the five other products
 ;   call math.asm (mul16s, relied on to keep IX, IY, SP and this routine's RAM); offsets,
-;   roundings, range checks and the accumulation are inline.
+;   roundings and range checks are inline.
 ;   in:       HL -> hill record: centre (3 x Q2.14), iota (2^-6 1/m^2), gain (2^-2 N/m)
-;   out:      v_f32 += force (2^-22 N), unchanged outside the hill (|d| >= 0.5 m on an axis,
-;             |d|^2 >= 0.25 m^2, or |d|^2 iota >= 1)
+;   out:      v_f32 = the force (2^-22 N), v_part = it rounded (2^-7 N); both unchanged
+;             outside the hill (|d| >= 0.5 m on an axis, |d|^2 >= 0.25 m^2, or
+;             |d|^2 iota >= 1), where the caller has cleared v_part
 ;   RAM:      v_d (d_j), v_w (s); 4 bytes of stack more
 ;   clobbers: AF, BC, DE, HL, IY (and whatever mul16s clobbers; IX is preserved)
 ;   T-states (including the CALL, measured with AxisHarness.call): outside on the first axis
 ;             195, on the third 665; |d|^2 >= 0.25 m^2 1 626; u >= 1 about 2 460; inside the
-;             hill with v_f32 = 0 6 301..6 493 (|d|^2 < 0.0625 m^2 at most 6 493, 0.0625 m^2
-;             and more at most 6 418), 6 924 when every sum saturates (mul16s 669..677)
+;             hill, the three roundings included, 6 596..6 799 (|d|^2 < 0.0625 m^2 at most
+;             6 799, 0.0625 m^2 and more at most 6 703; 300 random points; mul16s 669..677)
 ; ---------------------------------------------------------------------------------------------
 obstacle:
         push hl
@@ -303,17 +298,17 @@ ob_s1:  ld b, a
         rl d
 ob_s2:  ld (v_w), de
         ld hl, (v_d+0)
-        HILL_F 0, ob_f0s, ob_f0a, ob_f0o, ob_f0n
+        HILL_F 0, ob_f0s, ob_f0a
         ld hl, (v_w)
         ld de, (v_d+2)
-        HILL_F 1, ob_f1s, ob_f1a, ob_f1o, ob_f1n
+        HILL_F 1, ob_f1s, ob_f1a
         ld hl, (v_w)
         ld de, (v_d+4)
-        HILL_F 2, ob_f2s, ob_f2a, ob_f2o, ob_f2n
+        HILL_F 2, ob_f2s, ob_f2a
         ret
-        HILL_F_SLOW 0, ob_f0s, ob_f0a, ob_f0o, ob_f0n
-        HILL_F_SLOW 1, ob_f1s, ob_f1a, ob_f1o, ob_f1n
-        HILL_F_SLOW 2, ob_f2s, ob_f2a, ob_f2o, ob_f2n
+        HILL_F_SLOW ob_f0s, ob_f0a
+        HILL_F_SLOW ob_f1s, ob_f1a
+        HILL_F_SLOW ob_f2s, ob_f2a
 ob_ssat:
         bit 7, d
         ld de, 7FFFh
@@ -327,21 +322,6 @@ ob_fsat:                        ; DE:HL = sat32(DE:HL << 3) for an overflowing D
         ret nz
         dec hl
         dec de
-        ret
-ob_fover:                       ; (IY) = the sum saturated toward the sign of DE
-        ld a, d
-        rla
-        jr nc, ob_fmax
-        ld (iy+3), 80h
-        ld (iy+2), 0
-        ld (iy+1), 0
-        ld (iy+0), 0
-        ret
-ob_fmax:
-        ld (iy+3), 7Fh
-        ld (iy+2), 0FFh
-        ld (iy+1), 0FFh
-        ld (iy+0), 0FFh
         ret
         HILL_RIM ob_d0r, ob_d0b
         HILL_RIM ob_d1r, ob_d1b

@@ -28,6 +28,23 @@ PROD_TO MACRO u, w, dst
         ld (dst+2), de
         ENDM
 
+; LIMIT_U top -- HL (s16) clamped to [0, top], top a constant in 1..32767 (a limit from the
+;   parameter set, as golden.output clamps it).  clobbers: AF
+LIMIT_U MACRO top
+        LOCAL below0, done
+        bit 7, h
+        jr nz, below0
+        ld a, l
+        sub top & 0FFh
+        ld a, h
+        sbc a, top >> 8
+        jr c, done              ; below top: kept
+        ld hl, top
+        jr done
+below0: ld hl, 0
+done:
+        ENDM
+
 ; ACC32 src, op -- DE:HL = sat32(DE:HL + the s32 at src) (op adc) or sat32(DE:HL - it) (op sbc),
 ;   inline: the top word's overflow flag tells a sum that does not fit (add32_ovf).
 ;   clobbers: AF, BC
@@ -216,21 +233,14 @@ STIFF_ROW MACRO row, ta, tb
         ld (v_part+row), hl
         ENDM
 
-; RND15_PART j -- v_part + 2 j = rnd15(the s32 at v_f32 + 4 j).  clobbers: AF, DE, HL
-RND15_PART MACRO j
-        ld hl, (v_f32+4*j)
-        ld de, (v_f32+4*j+2)
-        call rnd15
-        ld (v_part+2*j), hl
-        ENDM
-
 ; ---------------------------------------------------------------------------------------------
 ; law_part -- this axis's share of F (golden.partial): STIFF_AXIS the stiffness
 ;   K clamp(X0 - X), the commanded force and, with FLAG_GRAVITY, the sliding mass's weight
 ;   along z; HILL0_AXIS hill 0, HILL1_AXIS hill 1 (each only with its FLAG_OBS bit).
 ;   in:       v_x (law_x), IX -> parameter set; STIFF_AXIS: v_lim, v_a (stiff_pre, which
 ;             law_own ran on the same set)
-;   out:      v_part (3 x s16, 2^-7 N); STIFF_AXIS: v_e (2^-17 m), v_t3; hills: v_f32
+;   out:      v_part (3 x s16, 2^-7 N); STIFF_AXIS: v_e (2^-17 m), v_t3; hills: v_f32 (the
+;             force before its rounding, inside the hill)
 ;   clobbers: AF, BC, DE, HL, IY
 ;   T-states: see `impctl cycles` (routine "law_part")
 ; ---------------------------------------------------------------------------------------------
@@ -307,36 +317,27 @@ lp_hill0:
         call lp_clr
         ld a, (ix+P_FLAGS)
         and FLAG_OBS0
-        jr z, lp_round
+        ret z
         push ix
         pop hl
         ld de, P_O0C
         add hl, de
-        call obstacle
-        jr lp_round
+        jp obstacle                     ; v_part = rnd15 of the hill's force, inside it
 lp_hill1:
         call lp_clr
         ld a, (ix+P_FLAGS)
         and FLAG_OBS1
-        jr z, lp_round
+        ret z
         push ix
         pop hl
         ld de, P_O1C
         add hl, de
-        call obstacle
-lp_round:                               ; v_part = rnd15(v_f32)
-        RND15_PART 0
-        RND15_PART 1
-        RND15_PART 2
-        ret
-lp_clr:                                 ; v_f32 = 0 (the hill adds into it)
+        jp obstacle
+lp_clr:                                 ; v_part = 0 (outside the hill, or no hill)
         ld hl, 0
-        ld (v_f32), hl
-        ld (v_f32+2), hl
-        ld (v_f32+4), hl
-        ld (v_f32+6), hl
-        ld (v_f32+8), hl
-        ld (v_f32+10), hl
+        ld (v_part), hl
+        ld (v_part+2), hl
+        ld (v_part+4), hl
         ret
 
 ; ---------------------------------------------------------------------------------------------
@@ -517,23 +518,19 @@ law_dac:
         ld de, (prev_counts)
         or a
         sbc hl, de              ; change from the previous command
-        push hl
+        ex de, hl
         ld l, (ix+P_RL)
         ld h, (ix+P_RL+1)
-        ld de, 4095
-        call clamp_u
-        ex de, hl               ; DE = rate limit, 0..4095
-        pop hl
+        LIMIT_U 4095            ; HL = rate limit, 0..4095
+        ex de, hl
         call clamp16
         ld de, (prev_counts)
         add hl, de              ; rate-limited command
-        push hl
+        ex de, hl
         ld l, (ix+P_TL)
         ld h, (ix+P_TL+1)
-        ld de, 2047
-        call clamp_u
-        ex de, hl               ; DE = torque limit, 0..2047
-        pop hl
+        LIMIT_U 2047            ; HL = torque limit, 0..2047
+        ex de, hl
         call clamp16            ; the output never exceeds the torque limit
         ld (v_counts), hl
         ld de, 2048
@@ -541,22 +538,6 @@ law_dac:
         ld (v_dac), hl
         ret
 
-; ---------------------------------------------------------------------------------------------
-; clamp_u -- clamp HL (s16) to [0, DE].  in: HL, DE >= 0;  out: HL;  clobbers: AF
-; ---------------------------------------------------------------------------------------------
-clamp_u:
-        bit 7, h
-        jr z, cu_pos
-        ld hl, 0
-        ret
-cu_pos:
-        push hl
-        or a
-        sbc hl, de
-        pop hl
-        ret c
-        ex de, hl
-        ret
 
 ; ---------------------------------------------------------------------------------------------
 ; err_j -- one component of the clamped equilibrium error (golden.clamped_error):

@@ -148,6 +148,10 @@ def test_directives(tmp_path):
         ("ld MACRO\n  ENDM\n", 1, "'ld' is an instruction or directive"),
         ("m MACRO add\n  nop\n  ENDM\n", 1, "macro parameter 'add' is an instruction or"),
         ("m MACRO hl\n  nop\n  ENDM\n", 1, "macro parameter 'hl' is an instruction or"),
+        ("neg: nop\n", 1, "'neg' is an instruction or register name, not a symbol"),
+        ("  nop\nPE EQU 3\n", 2, "'PE' is an instruction or register name, not a symbol"),
+        ("m MACRO\n  LOCAL done, neg\nneg: nop\n  ENDM\n  m\n", 2,
+         "LOCAL name 'neg' is an instruction or register name"),
     ],
 )
 def test_errors_name_file_and_line(source, line, message):

@@ -1,6 +1,7 @@
 """hill.asm's `obstacle` on the axis firmware ≡ golden.obstacle_force, bit for bit: inside the
 hill (both |d|² ranges), on its rim, outside it, with ι and gain anywhere in s16 (accepted or
-not), X anywhere in s32, and v_f32 pre-loaded so that the accumulation saturates."""
+not), X anywhere in s32; v_f32 and v_part pre-loaded: inside the hill both are overwritten with
+the force and its rounded share of F, outside both are left alone."""
 
 import math
 
@@ -32,22 +33,35 @@ def _s32(v: int) -> bytes:
     return (v & 0xFFFFFFFF).to_bytes(4, "little")
 
 
+PART_BEFORE = (0x1357, -0x2468, 0x0ACE)
+"""v_part before `obstacle`: left alone outside the hill."""
+
+
 def run(h, x, c, iota, gain, acc):
-    """v_f32 after `obstacle` with v_x = x, v_f32 = acc and the record (c, iota, gain)."""
+    """v_f32 after `obstacle` with v_x = x, v_f32 = acc, v_part = PART_BEFORE and the record
+    (c, iota, gain); checks v_part against v_f32 (its rounded share inside, untouched
+    outside)."""
     h.poke("v_x", b"".join(_s32(v) for v in x))
     h.poke("v_f32", b"".join(_s32(v) for v in acc))
+    h.poke("v_part", b"".join((v & 0xFFFF).to_bytes(2, "little") for v in PART_BEFORE))
     rec = b"".join((v & 0xFFFF).to_bytes(2, "little") for v in (*c, iota, gain))
     h.poke("set_a", rec)
     ix = 0x5A5A
     r = h.call("obstacle", h.sym["set_a"], 0x1234, ix)
     assert h.peek("set_a", len(rec)) == rec  # the record is read only
-    return [h.s32("v_f32", 4 * j) for j in range(3)], r
+    got = [h.s32("v_f32", 4 * j) for j in range(3)]
+    part = tuple(h.s16("v_part", 2 * j) for j in range(3))
+    if part != PART_BEFORE or got != list(acc):
+        assert part == tuple(golden.rnd16s(v, 15) for v in got)
+    return got, r
 
 
 def check(h, x, c, iota, gain, acc=(0, 0, 0)):
+    """`obstacle` against golden: inside the hill v_f32 is the force; outside (a zero force)
+    v_f32 keeps ``acc``."""
     got, _ = run(h, x, c, iota, gain, acc)
     force = golden.obstacle_force(list(x), tuple(c), iota, gain)
-    assert got == [golden.sat32(a + f) for a, f in zip(acc, force, strict=True)]
+    assert got == force or (force == [0, 0, 0] and got == list(acc))
     return force
 
 
@@ -125,7 +139,7 @@ def test_rim(h, xc, radius, gain, acc):
 @settings(max_examples=200, deadline=None)
 @given(near_x(0.0, 0.5), IOTA, st.sampled_from([-32768, -32767, 32767, 16385, -16385]))
 def test_saturation_of_s_and_of_the_force(h, xc, iota, gain):
-    """Large |gain|: s saturates to s16; s d << 3 and the sum saturate to s32."""
+    """Large |gain|: s saturates to s16, s d << 3 to s32 (v_f32 pre-loaded anyhow)."""
     for acc in ((0, 0, 0), (2**31 - 1, -(2**31), 2**31 - 1), (-(2**31), 2**31 - 1, 12345)):
         check(h, *xc, iota, gain, acc)
 

@@ -208,15 +208,20 @@ def cmd_cycles(args: argparse.Namespace) -> int:
     for f in (args.timeline, args.vcd):
         if f:
             _out_dir(str(Path(f).parent))
-    recorded: dict | None = {} if (args.timeline or args.vcd) else None
+    recorded: dict | None = {} if (args.timeline or args.vcd or args.profile) else None
     fw = _user_firmware(args.firmware, args.rate)
     r = fixedpoint.cycles(args.rate, args.ticks, core=args.core, recorded=recorded, fw=fw)
     if fw is not None:
         r["firmware"] = args.firmware
-    if recorded:
+    if recorded and (args.timeline or args.vcd):
         r["files"] = fixedpoint.write_recorded(recorded, r, timeline=args.timeline,
                                                vcd=args.vcd)
-    print(json.dumps(r, indent=2) if args.json else fixedpoint.format_cycles(r))
+    if args.profile:
+        r["profile"] = fixedpoint.tick_profile(recorded, r)
+    text = fixedpoint.format_cycles(r)
+    if args.profile:
+        text += "\n" + fixedpoint.format_profile(r["profile"])
+    print(json.dumps(r, indent=2) if args.json else text)
     return 0
 
 
@@ -537,6 +542,8 @@ def build_parser() -> argparse.ArgumentParser:
     cy.add_argument("--firmware", default=None, metavar="FILE.asm",
                     help="measure your own axis firmware (the board contract: docs/board.md)")
     cy.add_argument("--json", action="store_true")
+    cy.add_argument("--profile", action="store_true",
+                    help="where the longest worst tick goes: each axis's own T per routine")
     cy.add_argument("--timeline", default=None, metavar="FILE.png",
                     help="draw the worst tick and the worst tick with a command arriving")
     cy.add_argument("--vcd", default=None, metavar="FILE.vcd",

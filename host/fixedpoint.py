@@ -409,6 +409,37 @@ def format_accuracy(r: dict) -> str:
     return "\n".join(lines)
 
 
+def tick_profile(recorded: dict, report: dict) -> dict:
+    """Where the worst tick goes: for the period of the longest tick of the worst workload
+    (``cycles(recorded=…)``), per axis the T-states its CPU was awake in it (the tick and the
+    main loop's return to HALT after its tick-done), when the tick was done, and the own T per
+    routine (callees excluded, the largest first), as ``impctl cycles --profile`` prints them."""
+    from . import timeline as tl
+
+    waves, edge = recorded["worst"]
+    view = tl.tick_view(waves, edge, "worst")
+    axes = {}
+    for node in sorted(view.spans):
+        own = tl.own_time(view, node)
+        axes[str(node)] = {"awake_t": sum(own.values()), "done_t": view.done[node],
+                           "routines": own}
+    return {"workload": "worst", "edge_t": edge, "axes": axes}
+
+
+def format_profile(p: dict, top: int = 16) -> str:
+    """The profile's routines side by side, one column per axis."""
+    axes = p["axes"]
+    lines = [f"  where the longest {p['workload']} tick goes: own T per routine, callees "
+             "excluded (impctl cycles --profile)"]
+    cols = [list(a["routines"].items())[:top] for a in axes.values()]
+    lines.append("  " + "".join(f"  axis {n} (awake {a['awake_t']} T)".ljust(32)
+                                for n, a in axes.items()))
+    for i in range(max(len(c) for c in cols)):
+        lines.append("  " + "".join((f"  {c[i][0]:<18} {c[i][1]:6d}" if i < len(c) else "")
+                                    .ljust(32) for c in cols))
+    return "\n".join(lines)
+
+
 def write_recorded(recorded: dict, report: dict, timeline: str | None = None,
                    vcd: str | None = None) -> list[str]:
     """What ``cycles(recorded=…)`` kept: the timeline of the worst tick and of the worst tick

@@ -106,6 +106,17 @@ def tick_view(waves: Waves, edge_t: int, title: str) -> TickView:
     return TickView(title, waves.budget_t, spans, steps, done, frames)
 
 
+def own_time(view: TickView, node: int) -> dict[str, int]:
+    """T-states of axis ``node``'s period in ``view`` per routine (or wait phase), each
+    routine's own time with its callees excluded, the largest first; the halted time left
+    out."""
+    out: dict[str, int] = {}
+    for sp in view.spans.get(node, []):
+        if kind_of(sp.routine) is not None:
+            out[sp.routine] = out.get(sp.routine, 0) + sp.t1 - sp.t0
+    return dict(sorted(out.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
 def plot(views: list[TickView], path: Path, clock_hz: int) -> Path:
     """The views one above the other, one row per axis board and one for the bus."""
     import matplotlib.pyplot as plt

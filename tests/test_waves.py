@@ -318,8 +318,10 @@ def test_cycles_timeline_and_vcd(tmp_path: Path, capsys) -> None:
 
     png, vcd = tmp_path / "worst.png", tmp_path / "worst.vcd"
     assert main(["cycles", "--ticks", "3", "--timeline", str(png), "--vcd", str(vcd),
-                 "--json"]) == 0
+                 "--profile", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
+    prof = r["profile"]["axes"]
+    assert set(prof) == {"1", "2", "3"}
     assert r["files"] == [str(png), str(vcd), *(str(tmp_path / f"worst-{tag}.vcd")
                                                 for tag in ("command", "typical", "idle"))]
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -338,6 +340,11 @@ def test_cycles_timeline_and_vcd(tmp_path: Path, capsys) -> None:
         worked = sum(min(s.t1, rec.done_t - edge) - s.t0 for s in spans
                      if s.routine != "halt" and s.t0 < rec.done_t - edge)
         assert worked == rec.busy_t
+        # --profile: the same period's own T per routine, summing to its awake time
+        own = timeline.own_time(view, node)
+        assert sum(own.values()) == sum(s.t1 - s.t0 for s in spans if s.routine != "halt")
+        assert own == prof[str(node)]["routines"] and own["mul16s"] > 0
+        assert prof[str(node)]["awake_t"] >= rec.busy_t
         kinds = {timeline.kind_of(s.routine) for s in spans}
         assert {"law", "multiply", "sin/cos", "interrupt", "bus"} <= kinds
         # the strobe is dated at the start of the OUT that ends the tick; the record at its end

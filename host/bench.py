@@ -10,12 +10,13 @@ from impctl.reference.scenarios import figure3
 
 
 def bench(rate_hz: int = DEFAULT_RATE_HZ, seconds: float = 1.0, cores: tuple[str, ...] = ("z80",
-          "z80-python")) -> dict:
+          "z80-python"), exact: bool = False) -> dict:
     """Run figure3 on the rig (three armed axis boards exchanging their shares of the force,
     the bus, the supervisor, the plant) for ``seconds`` of simulated time on each core; report
     simulated seconds per wall second and T-states per wall second (all three boards). At a
     rate whose firmware accepts less, figure3's stiffness and damping come inside its limits
-    (``supervisor.fit_command``)."""
+    (``supervisor.fit_command``). ``exact``: the rig's exact lockstep (``Rig.exact``), the
+    reference a faster rig is held to."""
     from dataclasses import replace
 
     from .scenario_runner import run_rig
@@ -24,11 +25,11 @@ def bench(rate_hz: int = DEFAULT_RATE_HZ, seconds: float = 1.0, cores: tuple[str
     sc = figure3()
     sc = replace(sc, command=fit_command(sc.command, rate_hz))
 
-    out: dict = {"rate_hz": rate_hz, "simulated_s": seconds, "cores": {}}
+    out: dict = {"rate_hz": rate_hz, "simulated_s": seconds, "exact": exact, "cores": {}}
     cached("axis", rate_hz)  # assembled before the clock starts: the rig is timed, not the build
     for core in cores:
         start = time.perf_counter()
-        r = run_rig(sc, rate_hz=rate_hz, duration_s=seconds, core=core)
+        r = run_rig(sc, rate_hz=rate_hz, duration_s=seconds, core=core, exact=exact)
         wall = time.perf_counter() - start
         sim = r.rig.t / r.rig.clock_hz  # boot included: it runs the same boards
         out["cores"][core] = {
@@ -103,8 +104,9 @@ var:    DW 0
 
 
 def format_bench(r: dict) -> str:
-    lines = [f"the rig (three armed axis boards, bus, supervisor, plant) running figure3 at "
-             f"{r['rate_hz']} Hz for {r['simulated_s']:g} s simulated"]
+    mode = ", exact lockstep" if r.get("exact") else ""
+    lines = [f"the rig (three armed axis boards, bus, supervisor, plant{mode}) running figure3 "
+             f"at {r['rate_hz']} Hz for {r['simulated_s']:g} s simulated"]
     for core, c in r["cores"].items():
         lines.append(f"  {core:<11} {c['real_time_factor']:6.2f}x real time  "
                      f"{c['t_states_per_s'] / 1e6:6.1f} M T-states/s  "

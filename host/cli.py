@@ -103,6 +103,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--stiffness/--damping apply to figure3, contact and free")
     if args.stiffness is not None:
         args.stiffness = stiffness_matrix(parse_floats(args.stiffness, "--stiffness"))
+    if args.exact and args.engine != "rig":
+        raise UsageError("--exact is a mode of the rig (--engine rig)")
     if args.firmware is not None:
         if args.scenario not in SCENARIOS or args.engine != "rig":
             raise UsageError("--firmware runs on the rig a scenario (figure3, contact, free; "
@@ -260,7 +262,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         r = bench.soak(args.soak, args.rate, log=Path(args.log) if args.log else None)
         print(json.dumps(r, indent=2) if args.json else bench.format_soak(r))
         return 0
-    r = bench.bench(args.rate, args.seconds, tuple(args.core or ("z80", "z80-python")))
+    r = bench.bench(args.rate, args.seconds, tuple(args.core or ("z80", "z80-python")),
+                    exact=args.exact)
     print(json.dumps(r, indent=2) if args.json else bench.format_bench(r))
     return 0
 
@@ -460,10 +463,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     bs = parse_floats(args.damping, "--damping") if args.damping else [None]
     if any(v is not None and v < 0 for v in ks + bs):
         raise UsageError("--stiffness and --damping: stiffness and damping are ≥ 0")
+    if args.exact and args.engine != "rig":
+        raise UsageError("--exact is a mode of the rig (--engine rig)")
     out = _out_dir(args.out) if args.out else None
     r = sweep.sweep(args.scenario, parse_seeds(args.seeds), ks, bs, rate_hz=args.rate,
                     engine=args.engine, duration_s=args.duration, workers=args.workers,
-                    scheduler=args.scheduler, progress=_progress("sweep"))
+                    scheduler=args.scheduler, progress=_progress("sweep"), exact=args.exact)
     if out is not None:
         r["files"] = [str(p) for p in sweep.write(r, out)]
     print(json.dumps(r) if args.json else sweep.format_summary(r))
@@ -582,6 +587,8 @@ def build_parser() -> argparse.ArgumentParser:
                     metavar="S", help="instead: the live rig in lockstep for S simulated "
                                       "seconds, resident memory at the start and the end")
     be.add_argument("--log", default=None, help="with --soak: stream the bus log here")
+    be.add_argument("--exact", action="store_true",
+                    help="time the rig's exact lockstep (every frame on time) instead")
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=cmd_bench)
 
@@ -664,6 +671,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="seconds per run (default: the scenario's)")
     sw.add_argument("--out", default=None,
                     help="folder for rows.jsonl, rows.csv, summary.json and sweep.png")
+    sw.add_argument("--exact", action="store_true",
+                    help="every run on the rig's exact lockstep (every frame on time)")
     sw.add_argument("--json", action="store_true")
     add_campaign_args(sw)
     sw.set_defaults(func=cmd_sweep)

@@ -24,41 +24,44 @@ ROW_KEYS = ("scenario", "engine", "rate_hz", "seed", "k_n_per_m", "b_ns_per_m",
 
 
 def _one(item: tuple) -> dict:
-    """One work item: (scenario, seed, k or None, b or None, rate, engine, duration) -> its
-    row. A stiffness the firmware built for the rate refuses is a row with ``error``."""
-    scenario, seed, k, b, rate, engine, duration = item
+    """One work item: (scenario, seed, k or None, b or None, rate, engine, duration, exact)
+    -> its row. A stiffness the firmware built for the rate refuses is a row with ``error``."""
+    scenario, seed, k, b, rate, engine, duration, exact = item
     row = {"scenario": scenario, "engine": engine, "rate_hz": rate, "seed": seed,
            "k_n_per_m": k, "b_ns_per_m": b}
     try:
         r = run(RunOptions(scenario, seed, rate, engine, duration,
-                           None if k is None else np.eye(3) * k, b))
+                           None if k is None else np.eye(3) * k, b, exact=exact))
     except CommandError as e:
         return {**row, "error": str(e)}
     return {**row, **{key: r.get(key) for key in ROW_KEYS if key not in row}}
 
 
 def items(scenario: str, seeds: list[int], ks: list[float | None], bs: list[float | None],
-          rate_hz: int, engine: str, duration_s: float | None) -> list[tuple]:
+          rate_hz: int, engine: str, duration_s: float | None,
+          exact: bool = False) -> list[tuple]:
     """The runs of a sweep, in the order of its rows: stiffness, then damping, then seed."""
-    return [(scenario, s, k, b, rate_hz, engine, duration_s) for k in ks for b in bs
+    return [(scenario, s, k, b, rate_hz, engine, duration_s, exact) for k in ks for b in bs
             for s in seeds]
 
 
 def sweep(scenario: str, seeds: list[int], ks: list[float | None], bs: list[float | None],
           rate_hz: int = 50, engine: str = "rig", duration_s: float | None = None,
-          workers: int | None = None, scheduler: str | None = None, progress=None) -> dict:
+          workers: int | None = None, scheduler: str | None = None, progress=None,
+          exact: bool = False) -> dict:
     """Every run of the sweep (rows in item order, the same for any workers) and a summary
-    per (stiffness, damping): worst and median of final error, clearance, float deviation."""
+    per (stiffness, damping): worst and median of final error, clearance, float deviation;
+    ``exact``: the rig's exact lockstep (``Rig.exact``) for every run."""
     if scenario not in SWEEPABLE:
         raise ValueError(f"sweep: scenario {scenario!r} is not one of {', '.join(SWEEPABLE)}")
     try:
         rows, interrupted = campaign.run(
-            _one, items(scenario, seeds, ks, bs, rate_hz, engine, duration_s), workers,
-            scheduler, progress), False
+            _one, items(scenario, seeds, ks, bs, rate_hz, engine, duration_s, exact),
+            workers, scheduler, progress), False
     except campaign.Interrupted as stop:  # Ctrl-C: the rows that finished
         rows, interrupted = stop.done, True
     return {"scenario": scenario, "engine": engine, "rate_hz": rate_hz, "seeds": seeds,
-            "rows": rows, "summary": summary(rows), "interrupted": interrupted}
+            "exact": exact, "rows": rows, "summary": summary(rows), "interrupted": interrupted}
 
 
 def summary(rows: list[dict]) -> list[dict]:

@@ -67,6 +67,23 @@ def test_cli_sweep_and_its_seed_lists(capsys, tmp_path):
                  "--workers", "1", "--json", "--out", str(tmp_path)]) == 0
     r = json.loads(capsys.readouterr().out)
     assert [row["seed"] for row in r["rows"]] == [0, 1] and len(r["files"]) == 4
+    assert main(["sweep", "free", "--engine", "float", "--exact"]) == 2
+    assert "--exact is a mode of the rig" in capsys.readouterr().err
+
+
+def test_sweep_on_the_exact_rig_is_run_with_exact(capsys):
+    """``impctl sweep --exact``: each run is the exact rig's (every frame on time), the same as
+    ``impctl run --exact`` gives for that seed."""
+    assert main(["sweep", "free", "--seeds", "0", "--duration", "0.3", "--exact", "--workers",
+                 "1", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["exact"] and len(r["rows"]) == 1
+    assert main(["run", "free", "--duration", "0.3", "--exact", "--json"]) == 0
+    one = json.loads(capsys.readouterr().out)
+    assert one["exact"] and one["late_deliveries"] == 0
+    assert r["rows"][0]["final_error_m"] == one["final_error_m"]
+    assert main(["run", "free", "--engine", "float", "--exact"]) == 2
+    assert "--exact is a mode of the rig" in capsys.readouterr().err
 
 
 def _square_until_3(x: int) -> int:

@@ -95,6 +95,10 @@ def test_bench_reports_both_cores(capsys):
     assert main(["bench", "--rate", "25", "--seconds", "0.04", "--core", "z80"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert "figure3 at 25 Hz" in out[0] and out[1].split()[0] == "z80" and "x real time" in out[1]
+    assert main(["bench", "--rate", "25", "--seconds", "0.04", "--core", "z80", "--exact",
+                 "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["exact"] and r["cores"]["z80"]["overruns"] == 0
 
 
 def test_contact_on_the_rig_presses_k_times_penetration_and_follows_the_twin(capsys):

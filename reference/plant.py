@@ -191,6 +191,17 @@ class Plant:
         return rate
 
     def __post_init__(self) -> None:
+        self._bind()
+
+    def __setattr__(self, name: str, value: object) -> None:
+        super().__setattr__(name, value)
+        # the rate function is built from the arm, the wall and the stops (all frozen):
+        # a new one of them is bound at once, never left stale
+        if name in ("arm", "wall", "stop_stiffness") and "_rate_fn" in self.__dict__:
+            self._bind()
+
+    def _bind(self) -> None:
+        """The constants the unrolled rate function reads, and the function itself."""
         a = self.arm
         self._s_boom = a.boom.second_moment()
         self._p_boom = a.boom.first_moment()

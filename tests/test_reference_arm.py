@@ -171,6 +171,26 @@ def test_plant_scalar_rate_equals_the_matrix_dynamics():
                                        plant.derivative(y, tau), rtol=1e-12, atol=1e-9)
 
 
+def test_a_plant_given_a_new_wall_or_arm_integrates_with_it():
+    """The unrolled rate function follows the plant's wall, arm and stops when they are
+    replaced after construction (it is built from them), the same as a plant built so."""
+    from dataclasses import replace
+
+    from impctl.reference import scenarios
+    from impctl.reference.params import DEFAULT_ARM
+    from impctl.reference.plant import Plant
+
+    y, tau = (0.1, 0.3, 0.8, 0.2, -0.1, 0.3), (1.0, -2.0, 3.0)
+    wall = scenarios.contact().wall
+    heavier = replace(DEFAULT_ARM, payload_mass=DEFAULT_ARM.payload_mass + 1.0)
+    for attr, value in (("wall", wall), ("arm", heavier), ("stop_stiffness", (1e3, 1e3, 1e4))):
+        later = Plant()
+        setattr(later, attr, value)
+        assert later._rate(y, tau) == Plant(**{attr: value})._rate(y, tau)
+        np.testing.assert_allclose(later._rate(y, tau), later.derivative(np.array(y), tau),
+                                   rtol=1e-12, atol=1e-9)
+
+
 def test_plant_advance_is_the_plain_rk4_loop_bit_for_bit():
     """``advance`` (the rate written out with its parameters bound, RK4 unrolled) gives the
     same bits as the plain loop over ``_rate``, in free space, on the wall, past the stops."""

@@ -107,6 +107,7 @@ class Board:
         self._queued: TickRecord | None = None
         self._done = False
         self._tx_irq_armed = False
+        self._stall_at: tuple[int, int] | None = None
         self._next_edge = self.config.budget_t
         self._tick_time_latch = 0
         core_cls = CORES.get(self.config.core)
@@ -259,6 +260,12 @@ class Board:
         the timer runs on, so the tick in progress overruns if the hold is long enough."""
         self.core.t += t_states
 
+    def stall_at(self, t: int, t_states: int) -> None:
+        """The same hold, starting when the CPU reaches T-state ``t`` (at the first instruction
+        boundary there): the board keeps running in step with the others until then, and the
+        frames that end meanwhile reach its controller on time."""
+        self._stall_at = (t, t_states)
+
     def reset(self) -> None:
         """Board reset: CPU and CAN controller; RAM keeps its contents (as static RAM does)."""
         self.resets += 1
@@ -311,10 +318,16 @@ class Board:
         first instruction boundary)."""
         core = self.core
         while core.t < t_end:
+            if self._stall_at is not None and core.t >= self._stall_at[0]:
+                self.stall(self._stall_at[1])
+                self._stall_at = None
+                continue
             self._service()
             if self._try_interrupt():
                 continue
             nxt = min(self._next_edge, t_end)
+            if self._stall_at is not None:
+                nxt = min(nxt, self._stall_at[0])
             if self._arrivals:
                 nxt = min(nxt, self._arrivals[0][0])
             if self._tx_irq_armed:

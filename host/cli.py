@@ -119,7 +119,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         report = experiments.compare(opts)
         text = experiments.format_compare
     elif args.scenario in FAULTS:
-        report = run_fault(args.scenario, rate_hz=args.rate, seed=args.seed)
+        report = run_fault(args.scenario, rate_hz=args.rate, seed=args.seed, exact=args.exact)
         text = format_fault
     else:
         from impctl.protocol.codec import CommandError

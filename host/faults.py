@@ -172,10 +172,8 @@ class Overrun(Fault):
     reason = safety.SAFE_OVERRUN
 
     def strike(self, rig, sup, k: int) -> None:
-        if k == self.fault_tick:
-            b = rig.boards[1]
-            b.run_until(rig.t + 5000)  # into the tick, then the hold
-            b.stall(round(1.2 * rig.budget_t))
+        if k == self.fault_tick:  # into the tick, then the hold
+            rig.boards[1].stall_at(rig.t + 5000, round(1.2 * rig.budget_t))
             self.injected += 1
 
 
@@ -212,15 +210,17 @@ def _status_ticks(rig) -> dict[int, list[tuple[int, dict]]]:
     return out
 
 
-def run_fault(kind: str, rate_hz: int = DEFAULT_RATE_HZ, seed: int = 0) -> dict:
+def run_fault(kind: str, rate_hz: int = DEFAULT_RATE_HZ, seed: int = 0,
+              exact: bool = False) -> dict:
     """Run the base move on the rig with fault ``kind`` from FAULT_AT_S and report detection
     (from the axes' status frames), the arm's peak speed and force after the fault, the frames
-    rejected by reason, and whether anything invalid was accepted."""
+    rejected by reason, and whether anything invalid was accepted; ``exact``: on the rig's
+    exact lockstep (``Rig.exact``)."""
     if kind not in FAULTS:
         raise ValueError(f"unknown fault {kind!r}: choose from {', '.join(FAULTS)}")
     sc = base_scenario()
     inj = FAULTS[kind](rate_hz, seed)
-    r = run_rig(sc, rate_hz=rate_hz, fault=inj)
+    r = run_rig(sc, rate_hz=rate_hz, fault=inj, exact=exact)
     rig, sup = r.rig, r.supervisor
     ft = inj.fault_tick
     want = inj.reason
@@ -281,6 +281,7 @@ def run_fault(kind: str, rate_hz: int = DEFAULT_RATE_HZ, seed: int = 0) -> dict:
         "axes": per_axis, "overruns": sum(b.overruns for b in rig.boards.values()),
         "final_x_m": x[-1].tolist(),
         "bus_load": rig.bus.busy_t / rig.t,
+        "exact": exact, "late_deliveries": rig.bus.late_deliveries,
     }
 
 

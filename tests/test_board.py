@@ -69,6 +69,23 @@ def test_overrun_when_a_tick_outlasts_the_period(assemble, core):
 
 
 @pytest.mark.parametrize("core", CORES)
+def test_a_hold_scheduled_inside_a_tick_makes_that_tick_overrun(assemble, core):
+    """``stall_at``: the CPU runs on until the hold's T-state, then is held off the bus for its
+    length while the timer runs on: the tick it falls in outlasts the period, once."""
+    board = Board(assemble(KNOWN), BoardConfig(core=core, rate_hz=200))
+    budget = board.config.budget_t
+    board.run_ticks(3)
+    hold_t = 3 * budget + 20  # inside tick 3's 78 busy T
+    board.stall_at(hold_t, round(1.2 * budget))
+    board.run_until(hold_t - 30)  # (a run ends at most an instruction past its target)
+    assert board.t < hold_t and board.overruns == 0  # not before its time
+    board.run_ticks(4)
+    assert board.overruns == 1
+    late = [t for t in board.ticks if t.overrun]
+    assert [t.edge_t for t in late] == [3 * budget]
+
+
+@pytest.mark.parametrize("core", CORES)
 def test_rom_write_is_a_fault_and_leaves_rom_intact(assemble, core):
     prog = ("  org 0\n  ld a, 0x55\n  ld (0x0100), a\n  ld (RAM_START + RAM_SIZE), a\n"
             "  out (PORT_WDT), a\n  halt\n")

@@ -32,6 +32,19 @@ def test_every_fault_is_detected_and_nothing_invalid_accepted(kind):
             assert a["max_torque_after_detection"] <= a["safe_torque_limit"]
 
 
+@pytest.mark.parametrize("kind", ["partial-loss", "overrun"])
+def test_faults_on_the_exact_rig(kind):
+    """``impctl run FAULT --exact``: the same detection on the exact lockstep; no frame reaches
+    a board late but those that end while a hold keeps the CPU off the bus (the overrun
+    fault's: they reach the controller when the hold ends)."""
+    r = run_fault(kind, exact=True)
+    assert r["exact"] and r["detected"] and r["accepted_invalid"] == 0
+    assert r["detection_latency_ticks"] <= SAFE_STATE_FAULTS[kind]
+    assert r["safe_state_ticks"] is not None and r["safe_state_ticks"] <= 2
+    if kind != "overrun":
+        assert r["late_deliveries"] == 0
+
+
 def test_fault_run_from_the_cli(capsys):
     assert main(["run", "stale-state", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)

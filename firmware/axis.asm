@@ -635,7 +635,7 @@ SUM_PART MACRO ofs
 ; ---------------------------------------------------------------------------------------------
 ; sum_partials -- v_f = sat16(sat16(P1 + P2) + P3) per component (golden.tick).
 ;   in: rx_part (all three slots);  out: v_f;  clobbers: AF, DE, HL
-;   T-states: about 290
+;   T-states: about 400 (measured: `impctl cycles --profile`)
 ; ---------------------------------------------------------------------------------------------
 sum_partials:
         SUM_PART 0
@@ -783,13 +783,16 @@ tick_ok:
 ;   JOINT_STATE_n (n = 1..3): its DLC, CRC-8 (read straight from the controller's data ports)
 ;     and a TICK other than the last one taken: rx_pos[n] = POSITION, js_tick[n], rx_age[n] = 0;
 ;     else js_bad counts it and the last good state stays (and ages)
-;   PARTIAL_n: DLC 8, CRC-8 over (id, data 0..6, u_crc) and TICK the sender's tick now (the
-;     TICK of its latest state taken plus that state's age): copied into slot n - 1 of rx_part
-;     while it is checked; the first good one of a tick sets bit n - 1 of part_mask
+;   PARTIAL_n: DLC 8, CRC-8 over (id, data 0..6, u_crc) and TICK the TICK of the sender's
+;     latest state taken or that TICK plus the state's age (RX_PARTIAL): copied into slot
+;     n - 1 of rx_part while it is checked; the first good one of a tick sets bit n - 1 of
+;     part_mask
 ;   CMD record k or COMMIT (data frames): queued for cmd_step (k, DLC, data)
 ;   PING (DLC 1, TARGET 0 or ours): ping_pending
 ;   anything else, remote frames included: popped and ignored
 ;   clobbers: nothing (AF', BC', DE', HL')
+;   T-states: 440 to 775 a frame, acknowledge to RETI (the worst workload's five frames of a
+;     tick; `impctl cycles --profile` gives their sum)
 ; ---------------------------------------------------------------------------------------------
 isr_can_rx:
         ex af, af'

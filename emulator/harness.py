@@ -147,21 +147,15 @@ class AxisHarness:
         board when its own PARTIAL has gone out, as on the rig's bus (the axes finish their
         shares at about the same time)."""
         from impctl.protocol import dbc
-        from impctl.protocol.codec import crc8
+        from impctl.protocol.codec import partial
 
         c = golden.AxisConstants(rate_hz=self.fw.rate_hz)
         t = golden.TickTrace()
         golden.geometry(inp, c, t)
-        fam = dbc.families()["PARTIAL"]
-        set_id = self.peek("u_crc", 1)  # the set in use, as the board knows it
-        frames = []
-        for m, msg in sorted(fam.items()):
-            if m != self.node:
-                body = b"".join(_u16(v) for v in golden.partial(m, t.x, params, c)) + \
-                    bytes([self._tick])
-                frames.append(can.Message(arbitration_id=msg.frame_id, is_extended_id=False,
-                                          data=body + bytes([crc8(msg.frame_id, body + set_id)])))
-        own = fam[self.node].frame_id
+        set_id = self.peek("u_crc", 1)[0]  # the set in use, as the board knows it
+        frames = [partial(m, golden.partial(m, t.x, params, c), self._tick, set_id)
+                  for m in sorted(dbc.families()["PARTIAL"]) if m != self.node]
+        own = dbc.families()["PARTIAL"][self.node].frame_id
 
         def on_transmit(msg: can.Message, at_t: int) -> None:
             if msg.arbitration_id == own and frames:

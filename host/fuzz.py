@@ -29,6 +29,8 @@ from impctl.protocol.codec import (
     joint_state,
     joint_state_taken,
     params_from_command,
+    partial,
+    partial_taken,
 )
 from impctl.protocol.dbc import AXES
 from impctl.reference.scenarios import contact, figure3
@@ -36,8 +38,12 @@ from impctl.reference.scenarios import contact, figure3
 from . import campaign
 
 KINDS = ("random", "command_random", "bit_flip", "out_of_range", "replay", "wrong_dlc",
-         "remote", "bad_seq", "partial_set", "valid_set", "joint_state")
-WEIGHTS = (0.23, 0.14, 0.16, 0.12, 0.1, 0.05, 0.03, 0.03, 0.02, 0.06, 0.06)
+         "remote", "bad_seq", "partial_set", "valid_set", "joint_state", "partial")
+WEIGHTS = (0.17, 0.14, 0.16, 0.12, 0.1, 0.05, 0.03, 0.03, 0.02, 0.06, 0.06, 0.06)
+EDGE_CLEAR_T = 2000
+"""A partial is delivered no closer than this to a timer edge, before or after it: the tick's
+start (which the edge's interrupt only requests) clears the partials taken and ages the
+states, and the golden model reads both before the frame arrives."""
 
 
 def _valid_sets() -> list[ParamSet]:
@@ -87,6 +93,12 @@ class Fuzzer:
         self.js_tick = dict.fromkeys(self.js_ids.values(), 0)
         self.js_pos: dict[int, int] = {}
         self.js_refused = 0
+        # the golden model of the partials it takes: per tick (its TICK count) the senders
+        # whose good share came, and each one's slot
+        self.part_ids = {m.frame_id: n for n, m in dbc.families()["PARTIAL"].items()}
+        self.part_tick: int | None = None
+        self.part_have: set[int] = set()
+        self.part_slot: dict[int, bytes] = {}
         self.node = node
         self.by_kind = Counter()
 
@@ -130,6 +142,8 @@ class Fuzzer:
             return [self._out_of_range(base)]
         if kind == "joint_state":
             return [self._joint_state()]
+        if kind == "partial":
+            return [self._partial()]
         if kind == "bad_seq":  # a COMMIT sealed for the pending set, with a wrong SEQ
             last = self.golden.last_seq or 0
             seq = (last + int(rng.choice([0, 2, 3, 0x8000]))) & 0xFFFF
@@ -167,6 +181,68 @@ class Fuzzer:
             msg = can.Message(arbitration_id=msg.arbitration_id, data=data,
                               is_extended_id=False)
         return msg
+
+    def _partial(self) -> can.Message:
+        """Another axis's PARTIAL: sealed for the set in use with the TICK the axis expects
+        (its state's, or that plus the state's age), with a TICK at random, for another set,
+        with bits flipped, of a wrong length, or a remote frame."""
+        rng = self.rng
+        n = int(rng.choice([k for k in AXES if k != self.node]))
+        rd = self.board.read_ram
+        age = rd(self.sym["rx_age"] + n - 1, 1)[0]
+        tick = self.js_tick[n] + (age if rng.random() < 0.5 else 0)
+        set_crc = rd(self.sym["u_crc"], 1)[0]
+        how = rng.random()
+        if 0.4 <= how < 0.55:
+            tick = int(rng.integers(0, 256))
+        elif 0.55 <= how < 0.65:
+            set_crc ^= int(rng.integers(1, 256))
+        force = tuple(int(v) for v in rng.integers(-32768, 32768, 3))
+        msg = partial(n, force, tick, set_crc)
+        if 0.65 <= how < 0.85:
+            data = bytearray(msg.data)
+            data[int(rng.integers(0, len(data)))] ^= 1 << int(rng.integers(0, 8))
+            msg.data = data
+        elif 0.85 <= how < 0.95:
+            dlc = int(rng.integers(0, 8))
+            msg = can.Message(arbitration_id=msg.arbitration_id, data=bytes(msg.data)[:dlc],
+                              is_extended_id=False)
+        elif how >= 0.95:
+            msg = can.Message(arbitration_id=msg.arbitration_id, is_remote_frame=True, dlc=8,
+                              is_extended_id=False)
+        return msg
+
+    def _partial_golden(self, msg: can.Message) -> None:
+        """Before a partial reaches the board: the golden model's verdict from the board's
+        tick, its states' ages and the set in use at that moment (kept clear of a timer
+        edge)."""
+        b, rd, sym = self.board, self.board.read_ram, self.sym
+        since = b.t - (b._next_edge - b.config.budget_t)
+        if b._next_edge - b.t < EDGE_CLEAR_T:
+            b.run_until(b._next_edge + EDGE_CLEAR_T)
+        elif since < EDGE_CLEAR_T:
+            b.run_until(b.t + EDGE_CLEAR_T - since)
+        tick = rd(sym["tick_count"], 1)[0]
+        if tick != self.part_tick:  # a new tick: no share taken yet
+            self.part_tick, self.part_have = tick, set()
+        n = self.part_ids[msg.arbitration_id]
+        age = rd(sym["rx_age"] + n - 1, 1)[0]
+        if partial_taken(msg, self.js_tick[n], age, rd(sym["u_crc"], 1)[0],
+                         n in self.part_have):
+            self.part_have.add(n)
+            self.part_slot[n] = bytes(msg.data)[:6]
+            self.stats["partials_taken"] += 1
+
+    def _partial_check(self) -> None:
+        """Right after the board handled a partial: the shares it took this tick, and their
+        slots, equal the golden model's."""
+        rd, sym = self.board.read_ram, self.sym
+        mask = rd(sym["part_mask"], 1)[0]
+        want = sum(1 << (n - 1) for n in self.part_have)
+        slots_ok = all(rd(sym["rx_part"] + 8 * (n - 1), 6) == self.part_slot[n]
+                       for n in self.part_have)
+        if mask != want or not slots_ok:
+            self.stats["mismatches_vs_golden"] += 1
 
     def _joint_state_golden(self, msg: can.Message) -> None:
         n = self.js_ids.get(msg.arbitration_id)
@@ -209,12 +285,17 @@ class Fuzzer:
         loop keeps running; ``impctl run flood`` is the saturated case)."""
         b = self.board
         b.run_until(self._last_t + self.gap_t)
+        is_partial = msg.arbitration_id in self.part_ids and not msg.is_extended_id
+        if is_partial:
+            self._partial_golden(msg)
         b.deliver(msg)
         t0 = b.t
         b.run_until(b.t + 200)
         while b.can.fifo and b.t - t0 < 200_000:
             b.run_until(b.t + 300)
         b.run_until(b.t + 100)  # the handler's epilogue
+        if is_partial:
+            self._partial_check()
         commands_done(b, self.sym)
         while not b.core.accepts():  # not inside a DI window (the tick swapping its sets)
             b.run_until(b.t + 4)
@@ -301,6 +382,7 @@ class Fuzzer:
             "mismatches_vs_golden": self.stats["mismatches_vs_golden"],
             "valid_sets_sent": self.stats["valid_sets_sent"],
             "valid_sets_committed": self.stats["valid_sets_committed"],
+            "partials_taken": self.stats["partials_taken"],
             "firmware_commits_mod_256": self.board.read_ram(sym["commits"], 1)[0],
             "by_kind": dict(self.by_kind),
             "simulated_s": self.board.t / self.board.config.clock_hz,
@@ -318,7 +400,8 @@ def _fuzz_chunk(item: tuple[int, int, int, str]) -> dict:
 
 
 SUMMED = ("frames", "crashes", "accepted_invalid", "pc_outside_rom", "stack_overflow",
-          "mismatches_vs_golden", "valid_sets_sent", "valid_sets_committed", "simulated_s")
+          "mismatches_vs_golden", "valid_sets_sent", "valid_sets_committed", "partials_taken",
+          "simulated_s")
 """The counts of a fuzz run that add up over boards."""
 
 

@@ -212,6 +212,39 @@ def joint_state(node: int, position: int, tick: int) -> can.Message:
                        data=body + bytes([crc8(fid, body)]))
 
 
+_PART = dbc.message("PARTIAL_1")
+PART_DLC = _PART.length
+PART_TICK = _PART.get_signal_by_name("TICK").start // 8
+PART_CRC = _PART.get_signal_by_name("CRC").start // 8
+
+
+def partial(node: int, force: tuple[int, int, int], tick: int, set_crc: int) -> can.Message:
+    """PARTIAL_<node> as an axis sends it: its share of F (three counts of 2^-7 N), the TICK of
+    its joint state of this tick, and the CRC-8 over the identifier, those seven bytes and the
+    SET_CRC of the parameter set it was computed with (a ninth byte that is not sent: a share
+    of another set fails the receiver's check)."""
+    fid = dbc.families()["PARTIAL"][node].frame_id
+    body = b"".join((v & 0xFFFF).to_bytes(2, "little") for v in force) + bytes([tick & 0xFF])
+    return can.Message(arbitration_id=fid, is_extended_id=False,
+                       data=body + bytes([crc8(fid, body + bytes([set_crc & 0xFF]))]))
+
+
+def partial_taken(msg: can.Message, state_tick: int, state_age: int, set_crc: int,
+                  have: bool) -> bool:
+    """Does an axis take this PARTIAL_n as n's share of this tick (the golden model of the
+    firmware's check, ``RX_PARTIAL``): no good share of n taken this tick yet (``have``), a
+    data frame of its DLC, the CRC-8 over the identifier, data and the set in use
+    (``set_crc``), and a TICK equal to the TICK of n's latest state taken or to that TICK plus
+    the state's age (the axes tick together: a refused or lost state of this tick leaves the
+    sender's TICK known)."""
+    data = bytes(msg.data)
+    if have or msg.is_remote_frame or msg.dlc != PART_DLC or len(data) != PART_DLC:
+        return False
+    if crc8(msg.arbitration_id, data[:PART_CRC] + bytes([set_crc & 0xFF])) != data[PART_CRC]:
+        return False
+    return data[PART_TICK] in (state_tick & 0xFF, (state_tick + state_age) & 0xFF)
+
+
 def joint_state_taken(msg: can.Message, last_tick: int | None) -> bool:
     """Does an axis take this JOINT_STATE (the golden model of the firmware's check): its DLC,
     its CRC-8, and a TICK other than the one it took last from that axis."""

@@ -120,6 +120,9 @@ def test_fuzz_finds_no_crash_and_no_invalid_acceptance(capsys):
     assert r["mismatches_vs_golden"] == 0
     assert all(n > 0 for n in r["rejected"].values()), r["rejected"]
     assert r["valid_sets_committed"] > 10
+    # partial forces too: good, stale, of another set, corrupted, short and remote ones, each
+    # taken or refused as codec.partial_taken says (checked after every one)
+    assert r["by_kind"]["partial"] > 50 and r["partials_taken"] > 10
     assert main(["fuzz", "--frames", "50", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["frames"] == 50 and out["crashes"] == 0

@@ -137,3 +137,29 @@ def test_no_frame_is_shorter_than_the_lookahead_assumes():
     shortest = min(frame_bits(i, b"", remote=remote) for i in range(0x800)
                    for remote in (False, True))
     assert MIN_FRAME_BITS <= shortest <= MIN_FRAME_BITS + 1
+
+
+def test_partial_taken_names_each_rule_of_the_firmware_check():
+    """codec.partial_taken, the golden model of RX_PARTIAL: the first good share of a tick,
+    of its DLC, sealed for the set in use, with the sender's state TICK or that plus its age."""
+    import can
+    from impctl.protocol.codec import PART_DLC, partial, partial_taken
+
+    msg = partial(2, (100, -200, 32767), tick=41, set_crc=0x5A)
+    assert msg.dlc == PART_DLC == 8
+    assert partial_taken(msg, state_tick=41, state_age=0, set_crc=0x5A, have=False)
+    assert partial_taken(msg, state_tick=40, state_age=1, set_crc=0x5A, have=False)  # + age
+    assert not partial_taken(msg, state_tick=40, state_age=0, set_crc=0x5A, have=False)
+    assert not partial_taken(msg, state_tick=41, state_age=0, set_crc=0x5A, have=True)
+    assert not partial_taken(msg, state_tick=41, state_age=0, set_crc=0x5B, have=False)
+    wrapped = partial(3, (0, 0, 0), tick=2, set_crc=0)
+    assert partial_taken(wrapped, state_tick=255, state_age=3, set_crc=0, have=False)
+    flipped = bytearray(msg.data)
+    flipped[3] ^= 0x10
+    for bad in (can.Message(arbitration_id=msg.arbitration_id, data=bytes(flipped),
+                            is_extended_id=False),
+                can.Message(arbitration_id=msg.arbitration_id, data=bytes(msg.data)[:7],
+                            is_extended_id=False),
+                can.Message(arbitration_id=msg.arbitration_id, is_remote_frame=True, dlc=8,
+                            is_extended_id=False)):
+        assert not partial_taken(bad, state_tick=41, state_age=0, set_crc=0x5A, have=False)

@@ -250,6 +250,10 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
         table = zwidth.limits_table(r, domain.RENDER_MARGIN, cmd)
         domain.RENDER_LIMITS_PATH.write_text(json.dumps(table, indent=1) + "\n")
         r["files"].append(str(domain.RENDER_LIMITS_PATH))
+        # the scenarios' own commands must still be accepted: say which no longer are
+        r["scenarios_refused"] = zwidth.scenarios_refused(table, DEFAULT_RATE_HZ)
+        for line in r["scenarios_refused"]:
+            print(f"impctl zwidth: warning: the new limits refuse {line}", file=sys.stderr)
     r["trials"] = [asdict(t) for t in trials] if args.json else len(trials)
     print(json.dumps(r, indent=2) if args.json else zwidth.format_report(r))
     return 0

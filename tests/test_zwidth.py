@@ -138,3 +138,18 @@ def test_encoder_validates_at_its_rate() -> None:
     assert len(Encoder(rate_hz=DEFAULT_RATE_HZ).command(cmd)) == 11
     with pytest.raises(CommandError, match="at 25 Hz"):
         Encoder(rate_hz=25).command(cmd)
+
+
+def test_new_limits_name_the_scenarios_they_would_refuse() -> None:
+    """``impctl zwidth --write-limits`` warns of a scenario whose own command the derived
+    limits refuse (a box traded for a wider damping band at lower stiffness, say)."""
+    table = json.loads(domain.RENDER_LIMITS_PATH.read_text())
+    assert zwidth.scenarios_refused(table, DEFAULT_RATE_HZ) == []
+    softer = {**table, "rates": {**table["rates"],
+                                 "50": {"k_max": 300.0, "b_min": 20.0, "b_max": 80.0,
+                                        "k_fail": 400.0}}}
+    refused = zwidth.scenarios_refused(softer, 50)
+    assert {line.split()[0] for line in refused} == {"figure3", "contact", "free"}
+    assert all("outside K ≤ 300 N/m, b 20–80 N·s/m at 50 Hz" in line for line in refused)
+    narrow = {**table, "rates": {"50": {"k_max": 600.0, "b_min": 30.0, "b_max": 35.0}}}
+    assert all("b 40" in line for line in zwidth.scenarios_refused(narrow, 50))

@@ -31,6 +31,12 @@ AGE_HL  MACRO                           ; (HL) + 1, saturating at 255;  clobbers
 aged:
         ENDM
 
+CRC_STEP MACRO src                      ; one CRC-8 step: A = crc_table[A xor src]
+        xor src                         ; (D = crc_table >> 8; clobbers E)
+        ld e, a
+        ld a, (de)
+        ENDM
+
 CRC_HL  MACRO                           ; one CRC-8 step: A = crc_table[A xor (HL)], HL + 1
         xor (hl)                        ; (D = crc_table >> 8; clobbers E);  24 T
         inc hl
@@ -569,12 +575,8 @@ PART_SEAL MACRO off
         inc hl
         ld (hl), b
         inc hl
-        xor c
-        ld e, a
-        ld a, (de)
-        xor b
-        ld e, a
-        ld a, (de)
+        CRC_STEP c
+        CRC_STEP b
         ENDM
 
 ; ---------------------------------------------------------------------------------------------
@@ -594,13 +596,9 @@ send_partial:
         ld c, a
         ld a, (tick_count)
         ld (tx_buf + 6), a
-        xor c
-        ld e, a
-        ld a, (de)
+        CRC_STEP c
         ld hl, u_crc
-        xor (hl)
-        ld e, a
-        ld a, (de)
+        CRC_STEP (hl)
         xor 0FFh
         ld (tx_buf + 7), a
         ld hl, (id_part)
@@ -700,9 +698,7 @@ RX_STATE MACRO n
         ld c, PORT_CAN_RX_DATA
         REPT OFS_JOINT_STATE_CRC        ; the bytes before the CRC, from the ports through it
         in e, (c)
-        xor e
-        ld e, a
-        ld a, (de)
+        CRC_STEP e
         inc c
         ENDM
         xor 0FFh
@@ -756,15 +752,11 @@ tick_ok:
         in e, (c)
         ld (hl), e
         inc hl
-        xor e
-        ld e, a
-        ld a, (de)
+        CRC_STEP e
         inc c
         ENDM
         ld hl, u_crc
-        xor (hl)
-        ld e, a
-        ld a, (de)
+        CRC_STEP (hl)
         xor 0FFh
         in e, (c)
         cp e
@@ -1138,12 +1130,8 @@ e2e_any_alive:
         add hl, de                      ; HL = identifier
         ld d, crc_table >> 8
         ld a, 0FFh
-        xor l
-        ld e, a
-        ld a, (de)
-        xor h
-        ld e, a
-        ld a, (de)
+        CRC_STEP l
+        CRC_STEP h
         ld hl, rx_frame
         ld b, 7
 e2e_crc:

@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from impctl.protocol.codec import K_LSB
+from impctl.protocol.codec import B_LSB, ELIM_LSB, F_LSB, K_LSB
 from impctl.protocol.limits import (  # noqa: F401  (the operating domain, re-exported)
     B_MAX,
     DEFAULT_RATE_HZ,
@@ -89,9 +89,9 @@ def draw(rng: np.random.Generator, edge: bool = False) -> Sample:
     kc = np.floor(np.abs(kmat) / K_LSB) * np.sign(kmat)  # toward zero: row sums stay ≤ K_MAX
     p.k_diag = tuple(int(kc[i, i]) for i in range(3))
     p.k_off = (int(kc[0, 1]), int(kc[0, 2]), int(kc[1, 2]))
-    p.b = int(rng.uniform(0, B_MAX) * 128)
-    p.elim = int(rng.uniform(0.005, ELIM_MAX) * 2**14)
-    p.force = tuple(int(v) for v in rng.integers(-int(F_MAX * 128), int(F_MAX * 128) + 1, 3))
+    p.b = int(rng.uniform(0, B_MAX) / B_LSB)
+    p.elim = int(rng.uniform(0.005, ELIM_MAX) / ELIM_LSB)
+    p.force = tuple(int(v) for v in rng.integers(-int(F_MAX / F_LSB), int(F_MAX / F_LSB) + 1, 3))
     cs, iotas, gains = [], [], []
     for _ in range(2):
         radius = rng.uniform(*HILL_R)

@@ -627,65 +627,6 @@ sub_sat16:
         ret
 
 ; ---------------------------------------------------------------------------------------------
-; sub32m -- DE:HL = sat32(DE:HL - the s32 at BC).  clobbers: AF, BC
-;   T-states: 108 without overflow (RET included)
-; ---------------------------------------------------------------------------------------------
-sub32m:
-        ld a, l
-        push hl
-        ld h, b
-        ld l, c
-        sub (hl)
-        pop bc                          ; B = old H, C = old L
-        ld c, a
-        ld a, b
-        inc hl
-        sbc a, (hl)
-        ld b, a
-        inc hl
-        ld a, e
-        sbc a, (hl)
-        ld e, a
-        inc hl
-        ld a, d
-        sbc a, (hl)
-        ld d, a
-        ld h, b
-        ld l, c
-        jr add32_v
-
-; ---------------------------------------------------------------------------------------------
-; add32m -- DE:HL = sat32(DE:HL + the s32 at BC).  clobbers: AF, BC
-;   T-states: 108 without overflow (RET included)
-; ---------------------------------------------------------------------------------------------
-add32m:
-        ld a, (bc)
-        add a, l
-        ld l, a
-        inc bc
-        ld a, (bc)
-        adc a, h
-        ld h, a
-        inc bc
-        ld a, (bc)
-        adc a, e
-        ld e, a
-        inc bc
-        ld a, (bc)
-        adc a, d
-        ld d, a
-add32_v:
-        ret po
-add32_ovf:                              ; DE:HL overflowed: saturate (the inline sums call it)
-        bit 7, d                        ; overflow: the true sign is the opposite of D's
-        ld hl, 0FFFFh
-        ld de, 7FFFh
-        ret nz
-        ld hl, 0
-        ld de, 8000h
-        ret
-
-; ---------------------------------------------------------------------------------------------
 ; half_pair -- HL = half_sum15 of (the 24-bit value at v_t32, A:HL); on axis 2 also
 ;   DE = half_dif15 of them (golden.half_dif15: v_t32 - A:HL), the two sin phi products of its
 ;   column; elsewhere DE is left undefined.

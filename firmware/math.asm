@@ -424,16 +424,10 @@ sat_min32:
         ld de, 8000h
         ld hl, 0
         ret
-
-; ---------------------------------------------------------------------------------------------
-; ld_acc -- DE:HL = (IY).  clobbers: nothing else;  T-states: 76
-; ---------------------------------------------------------------------------------------------
-ld_acc:
-        ld l, (iy+0)
-        ld h, (iy+1)
-        ld e, (iy+2)
-        ld d, (iy+3)
-        ret
+add32_ovf:                      ; DE:HL overflowed a 32-bit sum (the inline ACC32 and
+        bit 7, d                ; PROD_POP call it): saturate toward the true sign, the
+        jr z, sat_min32         ; opposite of D's
+        jr sat_max32
 
 ; ---------------------------------------------------------------------------------------------
 ; s16_shl15 -- DE:HL = HL << 15 (an s16 widened to s32 and scaled by 2^15; never overflows).

@@ -103,8 +103,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError("--stiffness/--damping apply to figure3, contact and free")
     if args.stiffness is not None:
         args.stiffness = stiffness_matrix(parse_floats(args.stiffness, "--stiffness"))
-    if args.exact and args.engine != "rig":
-        raise UsageError("--exact is a mode of the rig (--engine rig)")
+    _exact_on_rig(args)
     if args.firmware is not None:
         if args.scenario not in SCENARIOS or args.engine != "rig":
             raise UsageError("--firmware runs on the rig a scenario (figure3, contact, free; "
@@ -202,6 +201,12 @@ def _user_firmware(source: str | None, rate_hz: int):
         raise UsageError(f"--firmware: {e}") from None
     except AsmError as e:
         raise UsageError("--firmware: the source does not assemble:\n" + str(e)) from None
+
+
+def _exact_on_rig(args: argparse.Namespace) -> None:
+    """``--exact`` is a mode of the rig: with another engine it is a usage error."""
+    if args.exact and args.engine != "rig":
+        raise UsageError("--exact is a mode of the rig (--engine rig)")
 
 
 def cmd_cycles(args: argparse.Namespace) -> int:
@@ -467,8 +472,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     bs = parse_floats(args.damping, "--damping") if args.damping else [None]
     if any(v is not None and v < 0 for v in ks + bs):
         raise UsageError("--stiffness and --damping: stiffness and damping are ≥ 0")
-    if args.exact and args.engine != "rig":
-        raise UsageError("--exact is a mode of the rig (--engine rig)")
+    _exact_on_rig(args)
     out = _out_dir(args.out) if args.out else None
     r = sweep.sweep(args.scenario, parse_seeds(args.seeds), ks, bs, rate_hz=args.rate,
                     engine=args.engine, duration_s=args.duration, workers=args.workers,

@@ -358,20 +358,18 @@ def scenarios_refused(table: dict, rate_hz: int) -> list[str]:
     """The scenarios (figure3, contact, free) whose stiffness or damping an acceptance table
     (``limits_table``) would refuse at ``rate_hz``, each named with its values and the limit:
     new limits that a scenario's own command no longer fits."""
+    from impctl.protocol.limits import render_limits
     from impctl.reference.scenarios import SCENARIOS
 
-    rates = sorted(int(r) for r in table["rates"])
-    below = [r for r in rates if r <= rate_hz]
-    box = table["rates"][str(max(below) if below else rates[0])]
-    k_max = box["k_max"] * (1 - float(table["margin"]))
+    lim = render_limits(rate_hz, table)
     out = []
     for name, make in SCENARIOS.items():
         cmd = make(0).command
         k = float(np.max(np.sum(np.abs(np.asarray(cmd.k, float)), axis=1)))
         b = float(np.asarray(cmd.b, float).reshape(-1)[0])
-        if k > k_max + 1e-9 or not box["b_min"] - 1e-9 <= b <= box["b_max"] + 1e-9:
-            out.append(f"{name} (K row {k:g} N/m, b {b:g} N·s/m) is outside K ≤ {k_max:g} "
-                       f"N/m, b {box['b_min']:g}–{box['b_max']:g} N·s/m at {rate_hz} Hz")
+        if k > lim.k_max + 1e-9 or not lim.b_min - 1e-9 <= b <= lim.b_max + 1e-9:
+            out.append(f"{name} (K row {k:g} N/m, b {b:g} N·s/m) is outside K ≤ {lim.k_max:g} "
+                       f"N/m, b {lim.b_min:g}–{lim.b_max:g} N·s/m at {rate_hz} Hz")
     return out
 
 

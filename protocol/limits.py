@@ -61,10 +61,11 @@ def _render_table() -> dict:
     return json.loads(RENDER_LIMITS_PATH.read_text())
 
 
-def render_limits(rate_hz: int = DEFAULT_RATE_HZ) -> RenderLimits:
+def render_limits(rate_hz: int = DEFAULT_RATE_HZ, table: dict | None = None) -> RenderLimits:
     """The acceptance region for a firmware built for ``rate_hz``: from the highest measured
-    rate at or below it (a faster rate holds at least as much), or the lowest measured one."""
-    table = _render_table()
+    rate at or below it (a faster rate holds at least as much), or the lowest measured one;
+    from ``table`` (a ``render_limits.json`` not yet written) instead of the file."""
+    table = _render_table() if table is None else table
     rates = sorted(int(r) for r in table["rates"])
     below = [r for r in rates if r <= rate_hz]
     src = max(below) if below else rates[0]

@@ -276,3 +276,13 @@ def test_sin17_and_cos17_equal_golden(h, a, b):
 
     assert a_hl(h[1].call("sin17", a)) == golden.sin17(a)
     assert a_hl(h[1].call("cos17", b)) == golden.cos17(b)
+
+
+def test_the_inline_32_bit_sums_saturate_toward_the_true_sign(h):
+    """``add32_ovf``, which ACC32 and PROD_POP call on an overflowed sum: a sum that wrapped
+    negative was a positive overflow (to 7FFFFFFFh), one that wrapped positive a negative one
+    (to 80000000h)."""
+    for wrapped, want in ((0x8000_0001, 2**31 - 1), (0xFFFF_FFFF, 2**31 - 1),
+                          (0x7FFF_FFFF, -(2**31)), (0x0000_0000, -(2**31))):
+        r = h[1].call("add32_ovf", wrapped & 0xFFFF, wrapped >> 16)
+        assert r.dehl == want

@@ -245,9 +245,13 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
     if args.write_limits and args.engine != "rig":
         raise UsageError("--write-limits derives the acceptance limits from the rig: "
                          "use --engine rig")
+    if (args.field_every != 1 or args.latency) and (args.engine != "float" or args.grid):
+        raise UsageError("--field-every and --latency shape the float law of a new "
+                         "measurement: use --engine float, without --grid")
     old = zwidth.load_grid(Path(args.grid)) if args.grid else None
     r = zwidth.measure(args.rate, args.engine, ks, bs, core=args.core, workers=args.workers,
-                       scheduler=args.scheduler, progress=_progress("zwidth"), trials=old)
+                       scheduler=args.scheduler, progress=_progress("zwidth"), trials=old,
+                       field_every=args.field_every, latency=args.latency)
     trials = r.pop("trials")
     r["files"] = [str(p) for p in zwidth.write(trials, _out_dir(args.out))] if args.out else []
     if args.write_limits:
@@ -571,6 +575,12 @@ def build_parser() -> argparse.ArgumentParser:
     zw.add_argument("--engine", choices=["rig", "float"], default="rig",
                     help="rig: the emulated boards and the float law; float: the float law "
                          "alone (at each rate and in continuous time)")
+    zw.add_argument("--field-every", type=within(int, "--field-every", 1, 100), default=1,
+                    metavar="N", help="float engine: the multi-rate law, its force field "
+                    "(all but damping) from every N-th tick's state, a tick late")
+    zw.add_argument("--latency", type=within(float, "--latency", 0, 1), default=0.0,
+                    metavar="FRACTION", help="float engine: each new torque takes effect "
+                    "this fraction of the period after its sample (a board's DAC write)")
     zw.add_argument("--k", default=None, help="stiffness grid, N/m (comma-separated)")
     zw.add_argument("--b", default=None, help="damping grid, N·s/m (comma-separated)")
     zw.add_argument("--core", choices=CORES, default="z80")

@@ -15,6 +15,12 @@ accepts, the trial's K and b are written into the set the boards hold, see :func
 the sampling instant: what the rate alone costs) and ``continuous`` (the float law at
 :data:`CONTINUOUS_HZ`: the reference). The rig's gap to ``float`` is what the 2 MHz arithmetic
 and the boards' compute latency cost.
+
+The float engine also measures designs no firmware runs yet (issue 10's options): with a
+``latency`` (the fraction of the period at which each new torque takes effect, as a board's
+DAC write does: `impctl cycles`' worst tick over the period) and with ``field_every`` > 1 the
+multi-rate law (:class:`impctl.reference.multirate.FieldEvery`: the force field from every
+n-th tick's state, a tick late; damping and projection every tick).
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ import numpy as np
 from impctl.firmware import domain, formats
 from impctl.reference import closedloop
 from impctl.reference.command import ImpedanceCommand, isotropic
+from impctl.reference.multirate import FieldEvery
 from impctl.reference.plant import Wall
 from impctl.reference.scenarios import Scenario
 
@@ -76,6 +83,10 @@ class Trial:
     held: bool = False
     via_bus: bool | None = None
     """Rig: the command went over the bus (inside the acceptance limits) or into RAM."""
+    field_every: int = 1
+    """Float: the force field formed every this many ticks, a tick late (1: the whole law)."""
+    latency: float = 0.0
+    """Float: the fraction of the period at which each new torque takes effect."""
 
 
 def oscillation(x: np.ndarray) -> float:
@@ -116,14 +127,20 @@ def held(t: Trial, sc: Scenario, traj: closedloop.Trajectory) -> Trial:
 
 
 def run_trial(engine: str, rate_hz: float, case: str, k: float, b: float,
-              core: str = "z80") -> Trial:
-    """One trial on ``engine`` (``rig``, ``float`` or ``continuous``)."""
+              core: str = "z80", field_every: int = 1, latency: float = 0.0) -> Trial:
+    """One trial on ``engine`` (``rig``, ``float`` or ``continuous``); ``field_every`` and
+    ``latency`` shape the float engine's law (the module's docstring), nothing else."""
     sc = trial_scenario(k, b, case)
-    t = Trial(engine, rate_hz, case, k, b)
+    if engine != "float" and (field_every != 1 or latency != 0.0):
+        raise ValueError(f"engine {engine!r}: field_every and latency shape the float law "
+                         "only (the rig runs its firmware, the continuous law is ideal)")
+    t = Trial(engine, rate_hz, case, k, b, field_every=field_every, latency=latency)
     if engine == "continuous":
         traj = closedloop.run_float(sc, rate_hz=CONTINUOUS_HZ)
     elif engine == "float":
-        traj = closedloop.run_float(sc, rate_hz=rate_hz, differenced_rates=True)
+        law = FieldEvery(field_every, 1) if field_every > 1 else None
+        traj = closedloop.run_float(sc, rate_hz=rate_hz, differenced_rates=True,
+                                    latency=latency, controller=law)
     elif engine == "rig":
         traj = _rig_trial(sc, t, int(rate_hz), core)
     else:
@@ -175,9 +192,14 @@ def _run(args: tuple) -> Trial:
 
 def grid(engines: tuple[str, ...], rates: tuple[float, ...], ks=K_GRID, bs=B_GRID,
          cases=CASES, core: str = "z80", workers: int | None = None,
-         scheduler: str | None = None, progress=None) -> list[Trial]:
-    """Every trial of the grid, on every core (a process per worker) or a Dask cluster."""
-    jobs = [(e, float(r), c, k, b, core) for e in engines
+         scheduler: str | None = None, progress=None, field_every: int = 1,
+         latency: float = 0.0) -> list[Trial]:
+    """Every trial of the grid, on every core (a process per worker) or a Dask cluster;
+    ``field_every`` and ``latency`` for the float engine's trials."""
+    def law(e: str) -> tuple[int, float]:
+        return (field_every, latency) if e == "float" else (1, 0.0)
+
+    jobs = [(e, float(r), c, k, b, core, *law(e)) for e in engines
             for r in (rates if e != "continuous" else (CONTINUOUS_HZ,))
             for c in cases for k in ks for b in bs]
     try:
@@ -238,6 +260,7 @@ def summary(trials: list[Trial]) -> dict:
         box = largest_box(sub)
         out[f"{key[0]}@{key[1]:g}"] = {
             "engine": key[0], "rate_hz": key[1],
+            "field_every": sub[0].field_every, "latency": sub[0].latency,
             "held": sum(t.held for t in sub), "trials": len(sub),
             "largest_box": None if box is None else asdict(box)}
     return out
@@ -303,12 +326,22 @@ def plot(trials: list[Trial], path: Path) -> Path:
     handles = [plt.Line2D([], [], marker="o", ls="", color="#2a7f3f", label="rig: held"),
                plt.Line2D([], [], marker="x", ls="", color="#c44e52", label="rig: not held"),
                plt.Line2D([], [], marker="s", ls="", color="#c9dcef", ms=12,
-                          label="float law at the rate: held"),
+                          label="float law at the rate: held" + _float_design(trials)),
                plt.Line2D([], [], marker="s", ls="", mfc="none", mec="#7f7f7f", ms=9,
                           label="float law, continuous time: held"),
                plt.Line2D([], [], ls="--", color="#2a7f3f",
                           label="rig: largest box held in both cases (accepted)")]
     return save_with_legend(fig, handles, path, dpi=120, top=0.94)
+
+
+def _float_design(trials: list[Trial]) -> str:
+    """The float engine's law, for the plot's legend ("" for the whole law, no latency)."""
+    t = next((t for t in trials if t.engine == "float"), None)
+    if t is None:
+        return ""
+    parts = [f"field every {t.field_every} ticks"] if t.field_every != 1 else []
+    parts += [f"torque at {t.latency:g} T"] if t.latency else []
+    return f" ({', '.join(parts)})" if parts else ""
 
 
 STANDARD_RATES = (25, 50, 100)
@@ -321,21 +354,26 @@ def rates_up_to(rate_hz: int) -> tuple[int, ...]:
 
 def measure(rate_hz: int, engine: str = "rig", ks=K_GRID, bs=B_GRID, core: str = "z80",
             workers: int | None = None, progress=None,
-            trials: list[Trial] | None = None, scheduler: str | None = None) -> dict:
-    """The Z-width at every rate up to ``rate_hz``: the float law at each rate and in
-    continuous time, and with ``engine="rig"`` the rig too (or the report of ``trials``
-    measured before). Returns the report (its ``trials`` are :class:`Trial` objects)."""
+            trials: list[Trial] | None = None, scheduler: str | None = None,
+            field_every: int = 1, latency: float = 0.0) -> dict:
+    """The Z-width at every rate up to ``rate_hz``: the float law at each rate (shaped by
+    ``field_every`` and ``latency``) and in continuous time, and with ``engine="rig"`` the rig
+    too (or the report of ``trials`` measured before). Returns the report (its ``trials`` are
+    :class:`Trial` objects)."""
     engines = ("float", "continuous") + (("rig",) if engine == "rig" else ())
     rates = rates_up_to(rate_hz)
     if trials is None:
         trials = grid(engines, rates, ks, bs, core=core, workers=workers, scheduler=scheduler,
-                      progress=progress)
+                      progress=progress, field_every=field_every, latency=latency)
     else:
         ks, bs = sorted({t.k for t in trials}), sorted({t.b for t in trials})
+        floats = [t for t in trials if t.engine == "float"] or [Trial("float", 0, "", 0, 0)]
+        field_every, latency = floats[0].field_every, floats[0].latency
     return {"rates_hz": list(rates), "engines": list(engines), "k_grid": list(ks),
             "b_grid": list(bs), "criteria": {"settle_window_s": SETTLE_WINDOW_S,
                                              "amplitude_m": AMPLITUDE_M,
-                                             "float_latency": 0.0,
+                                             "float_latency": latency,
+                                             "float_field_every": field_every,
                                              "continuous_hz": CONTINUOUS_HZ},
             "summary": summary(trials), "trials": trials}
 
@@ -386,8 +424,14 @@ def format_report(r: dict) -> str:
         where = "none held" if box is None else (
             f"K ≤ {box['k_max']:g} N/m with b {box['b_min']:g}–{box['b_max']:g} N·s/m"
             + (f" ({box['k_fail']:g} N/m not held)" if box.get("k_fail") else ""))
+        law = []
+        if e.get("field_every", 1) != 1:
+            law.append(f"the field every {e['field_every']} ticks, a tick late")
+        if e.get("latency"):
+            law.append(f"torque at {e['latency']:g} of the period")
+        law = f" ({'; '.join(law)})" if law else ""
         lines.append(f"  {e['engine']:>10s} {e['rate_hz']:6g} Hz: {e['held']:3d}/{e['trials']}"
-                     f" held; largest held box {where}")
+                     f" held; largest held box {where}{law}")
     for f in r.get("files", []):
         lines.append(f"  wrote {f}")
     return "\n".join(lines)

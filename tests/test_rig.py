@@ -201,3 +201,16 @@ def test_the_exact_rig_delivers_every_frame_at_its_end_and_steps_free_the_same(c
     assert main(["run", "figure3", "--exact", "--duration", "0.2", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert r["exact"] and r["late_deliveries"] == 0 and r["collisions"] == 0
+
+
+def test_the_golden_twin_keeps_the_boards_period_at_any_rate(capsys):
+    """At 70 Hz the boards' period is 28 571 T, not 1/70 s: the twins run on the boards'
+    period (the rig against the golden twin, to float rounding) instead of drifting from the
+    rig by a fraction of a T-state a tick (3.3e-4 m after 1.5 s, before)."""
+    import json
+
+    from impctl.host.cli import main
+
+    assert main(["run", "figure3", "--rate", "70", "--duration", "1.0", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["max_deviation_from_golden_m"] < 1e-9

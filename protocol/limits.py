@@ -16,8 +16,10 @@ from impctl.reference.impedance import OBSTACLE_PEAK_RATIO
 from . import dbc
 
 DEFAULT_RATE_HZ = 50
-"""The control rate firmware is built for unless told otherwise: the highest at which the
-worst-case tick fits (`impctl cycles`)."""
+"""The control rate firmware is built for unless told otherwise: every workload of `impctl
+cycles` fits its period, a whole parameter set arriving inside a tick included (32 793 T of
+40 000). 70 Hz fits the worst tick with a command frame (26 601 T of 28 571) but not a whole
+set, and leaves the command steps less of the period (docs/fixed-point.md)."""
 
 K_MAX = 1000.0
 """N/m: the stiffest K the fixed-point law represents within its error bound, as a bound on

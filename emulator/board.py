@@ -222,6 +222,11 @@ class Board:
     def t(self) -> int:
         return self.core.t
 
+    @property
+    def next_edge(self) -> int:
+        """The T-state of the timer's next edge (the next tick's request)."""
+        return self._next_edge
+
     def _service(self) -> None:
         t = self.core.t
         while self._arrivals and self._arrivals[0][0] <= t:

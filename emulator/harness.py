@@ -118,11 +118,11 @@ class AxisHarness:
         JOINT_STATE frames had arrived; ``inp`` carries this axis's own count via th/ph/rho.
         """
         b = self.board
-        b.run_until(b._next_edge - 9000)  # idle, before the next timer edge
+        b.run_until(b.next_edge - 9000)  # idle, before the next timer edge
         own = (inp.th, inp.ph, inp.rho)[self.node - 1]
         self._tick = (self._tick + 1) & 0xFF  # one heartbeat and a new TICK per tick
-        feed_tick(b, b._next_edge, self.node, others, self._tick)
-        b.run_until(b._next_edge - 16)
+        feed_tick(b, b.next_edge, self.node, others, self._tick)
+        b.run_until(b.next_edge - 16)
         self.poke("safe", b"\x00")  # armed (the harness sets the parameters directly)
         self.poke("last_pos", _u16(own - inp.dq))
         self.poke("prev_counts", _u16(inp.prev))
@@ -285,7 +285,7 @@ class BoardsOnBus:
     @property
     def next_edge(self) -> int:
         """The next timer edge (the boards' timers run in step)."""
-        return min(b._next_edge for b in self.boards.values())
+        return min(b.next_edge for b in self.boards.values())
 
     def _transmitted(self, t: int, sender: int, msg: can.Message) -> None:
         self._seq += 1
@@ -297,7 +297,7 @@ class BoardsOnBus:
         core = b.core
         if core._halt_since is None or (b._pending_vector() is not None and core.accepts()):
             return core.t
-        e = b._next_edge
+        e = b.next_edge
         if b._arrivals:
             e = min(e, b._arrivals[0][0])
         if b._tx_irq_armed:

@@ -217,9 +217,9 @@ class Fuzzer:
         tick, its states' ages and the set in use at that moment (kept clear of a timer
         edge)."""
         b, rd, sym = self.board, self.board.read_ram, self.sym
-        since = b.t - (b._next_edge - b.config.budget_t)
-        if b._next_edge - b.t < EDGE_CLEAR_T:
-            b.run_until(b._next_edge + EDGE_CLEAR_T)
+        since = b.t - (b.next_edge - b.config.budget_t)
+        if b.next_edge - b.t < EDGE_CLEAR_T:
+            b.run_until(b.next_edge + EDGE_CLEAR_T)
         elif since < EDGE_CLEAR_T:
             b.run_until(b.t + EDGE_CLEAR_T - since)
         tick = rd(sym["tick_count"], 1)[0]

@@ -4,9 +4,11 @@ Time is the boards' T-state clock. The bus is modelled at its bitrate: a frame o
 its exact stuffed length, waits while the bus is busy, and reaches every other node when its
 transmission ends. Boards advance in slices of ``slice_t`` T-states, so a frame is delivered at
 most one slice late (``BusModel.late_deliveries`` counts how often, ``late_t_max`` by how
-much). Each control period the plant integrates with the torques the DACs hold;
-the encoders are sampled from the plant. Every frame goes to a candump-format log through
-python-can's writer, and optionally onto a python-can bus for monitors.
+much); in each slice the stiffness axis runs first (``Rig.order``), so that the share every
+other axis waits for, the last to be sent, reaches them on time. Each control period the
+plant integrates with the torques the DACs hold; the encoders are sampled from the plant.
+Every frame goes to a candump-format log through python-can's writer, and optionally onto a
+python-can bus for monitors.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import can
 import numpy as np
 from impctl.firmware.build import DEFAULT_RATE_HZ, Build, cached
 from impctl.firmware.formats import FORMATS, to_q
+from impctl.firmware.golden import STIFF_AXIS
 from impctl.firmware.hardware import CLOCK_HZ, DAC_ZERO
 from impctl.protocol.bustiming import frame_bits
 from impctl.protocol.dbc import AXES
@@ -139,6 +142,13 @@ class Rig:
             b.on_transmit = lambda msg, t, n=node: self.bus.submit(n, msg, t)
             self.boards[node] = b
         self.bus.nodes = self.boards
+        self.order = (STIFF_AXIS, *(n for n in AXES if n != STIFF_AXIS))
+        """The order the boards run each slice in: the stiffness axis first. Its partial force
+        is the last share of a tick to be sent (about 18 600 T after the edge at 70 Hz) and
+        the others wait for it until their partial deadline; a board that ran the slice
+        before the sender takes a frame up to a slice late, which at 70 Hz took it past the
+        deadline and dropped armed axes to the safe set on the sliced rig only. The hill axes'
+        shares, sent early, reach the stiffness axis late but long before it sums them."""
         self._sched = None
         if self.exact:
             from .harness import BoardsOnBus
@@ -172,7 +182,7 @@ class Rig:
         if self._sched is not None:
             self._sched.run_until(t_end)
             return
-        for node in AXES:
+        for node in self.order:
             self.boards[node].run_until(t_end)
 
     def boot(self, midway: Callable[[], None] | None = None,

@@ -214,3 +214,25 @@ def test_the_golden_twin_keeps_the_boards_period_at_any_rate(capsys):
     assert main(["run", "figure3", "--rate", "70", "--duration", "1.0", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert r["max_deviation_from_golden_m"] < 1e-9
+
+
+def test_the_sliced_rig_runs_the_stiffness_axis_first_and_moves_as_the_exact_rig():
+    """Each slice runs the stiffness axis first, whose partial force the others wait for: the
+    sliced rig then writes every DAC value at the same T-state as the exact rig and the plant
+    follows the same states, bit for bit (frames of one burst may still take the bus in
+    another order, a few T-states apart); at 70 Hz, where that partial comes about 18 600 T
+    after the edge, no armed axis drops to the safe set for a partial a slice late."""
+    from impctl.firmware.golden import STIFF_AXIS
+    from impctl.host import faults
+
+    sc = scenarios.figure3()
+    sliced, exact = run_rig(sc, duration_s=0.6), run_rig(sc, duration_s=0.6, exact=True)
+    assert sliced.rig.order[0] == STIFF_AXIS and sliced.rig.bus.late_deliveries > 0
+    assert [b.dac_history for b in sliced.rig.boards.values()] == \
+        [b.dac_history for b in exact.rig.boards.values()]
+    assert np.array_equal(np.array(sliced.traj.q), np.array(exact.traj.q))
+    assert sliced.rig.plant.q.tobytes() == exact.rig.plant.q.tobytes()
+    r = run_rig(faults.base_scenario(), rate_hz=70, duration_s=0.6)
+    sym = r.rig.fw.image.symbols
+    assert all(b.read_ram(sym["safe"], 1)[0] == 0 and b.overruns == 0
+               for b in r.rig.boards.values())

@@ -14,6 +14,7 @@ from impctl.firmware import domain, golden
 from impctl.firmware import hardware as hw
 from impctl.firmware.build import DEFAULT_RATE_HZ, Build, cached
 from impctl.firmware.formats import FORMATS
+from impctl.firmware.safety import CMD_STEP_T
 from impctl.protocol import dbc
 from impctl.protocol.codec import Encoder
 from impctl.protocol.dbc import AXES
@@ -210,6 +211,7 @@ def _run_workload(fw, wl: str, s: domain.Sample, period_t: int, ticks: int, core
         running = [t for t in b.ticks if t.done_t is None or t.done_t >= first_edge]
         during = [sum(1 for e in cmd_ends if t.start_t <= e <= t.done_t) for t in done]
         out[n] = {"busy": [t.busy_t for t in done],
+                  "ends": [t.done_t - t.edge_t for t in done],
                   "all_busy": [t.busy_t for t in b.ticks if t.busy_t is not None],
                   "overruns": b.overruns - base[n],
                   "ticks_overrun": sum(1 for t in running if t.overrun),
@@ -268,6 +270,14 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     (from this build's ticks; the ROM for another rate differs in its constants). If a measured
     tick ended on the safe set (``safe_measured`` ≠ 0, ``measured_on_safe_set``), its figures
     are not the workload's full work.
+
+    The command path: command frames are taken a step at a time between ticks, and no step
+    starts within ``safety.CMD_STEP_T`` (a hill record's, the longest) of the next edge.
+    ``tick_end_t`` is the latest end of a worst or worst+command tick after its edge (wall
+    time, halts included), ``command_gap_t`` the period left after it, ``command_step_fits``
+    whether the longest step fits there, and ``highest_rate_hz_with_command_step`` the
+    highest rate whose period holds that tick and the step: above it a hill record waits for
+    a shorter tick, and a set can take many periods or not commit.
     """
     own_build = fw is None
     fw = fw or cached("axis", rate_hz)
@@ -307,7 +317,9 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
             worst = max(a["busy"], default=0)
             fits = r["overruns"] == 0 and r["ticks_overrun"] == 0 and not r["safe"] \
                 and worst <= budget
-            entry = {"axis": n, "busy_t": busy_summary(a["busy"]), "utilization": worst / budget,
+            entry = {"axis": n, "busy_t": busy_summary(a["busy"]),
+                     "tick_end_t": max(a["ends"], default=0),
+                     "utilization": worst / budget,
                      "fits": fits, "over_by_t": max(0, worst - budget),
                      "overruns": r["overruns"], "ticks_overrun": r["ticks_overrun"],
                      "measured_period_t": period, "ticks_measured": len(a["busy"]),
@@ -342,6 +354,14 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     out["over_by_t"] = max(0, longest - budget)
     out["over_by_pct"] = 100 * out["over_by_t"] / budget
     out["highest_rate_hz"] = math.floor(clock_hz / longest) if longest else None
+    # the command path: steps run between ticks, none starting within CMD_STEP_T (a hill
+    # record's, the longest) of the next edge
+    end = max(a["tick_end_t"] for wl in ("worst", "worst+command") for a in w[wl])
+    out["tick_end_t"] = end
+    out["command_gap_t"] = budget - end
+    out["command_step_t"] = CMD_STEP_T
+    out["command_step_fits"] = out["command_gap_t"] >= CMD_STEP_T
+    out["highest_rate_hz_with_command_step"] = math.floor(clock_hz / (end + CMD_STEP_T))
     out["faults"] = sorted({k for wl in WORKLOADS for a in w[wl] for k in a["faults"]})
     out["measured_on_safe_set"] = any(a.get("safe_measured") for wl in REPORTED for a in w[wl])
     out["routines_axis"] = PROFILED_AXIS
@@ -382,6 +402,14 @@ def format_cycles(r: dict) -> str:
         lines.append(f"  does not fit: the longest tick exceeds the {budget} T budget by "
                      f"{r['over_by_t']} T ({r['over_by_pct']:.1f} %); highest rate that fits: "
                      f"{r['highest_rate_hz']} Hz")
+    if "command_gap_t" in r:
+        step = r["command_step_t"]
+        verdict = ("a hill record's step fits after the longest tick" if r["command_step_fits"]
+                   else "a hill record waits for a shorter tick")
+        gap = max(0, r["command_gap_t"])
+        lines.append(f"  command steps between ticks: the longest tick ends {r['tick_end_t']} T "
+                     f"after its edge, leaving {gap} T; the longest step needs {step} T: "
+                     f"{verdict} (both fit up to {r['highest_rate_hz_with_command_step']} Hz)")
     for wl, axes in r["workloads"].items():
         for a in axes:
             if a.get("faults") or a.get("ticks_measured", r["ticks"]) < r["ticks"]:

@@ -159,6 +159,18 @@ def _check_report(r):
             assert a.get("commits", 3) == 3
     longest = max(r["worst_busy_t"], r["worst_with_command_busy_t"])
     assert r["highest_rate_hz"] == math.floor(r["clock_hz"] / longest)
+    # the command path: the latest end of a worst or worst+command tick (halts included, so
+    # never before its busy time is over), the gap after it and the longest step's guard
+    from impctl.firmware.safety import CMD_STEP_T
+
+    ends = [a["tick_end_t"] for wl in ("worst", "worst+command") for a in r["workloads"][wl]]
+    assert r["tick_end_t"] == max(ends) >= longest
+    assert r["command_gap_t"] == r["budget_t"] - r["tick_end_t"]
+    assert r["command_step_t"] == CMD_STEP_T
+    assert r["command_step_fits"] == (r["command_gap_t"] >= CMD_STEP_T)
+    assert r["highest_rate_hz_with_command_step"] == \
+        math.floor(r["clock_hz"] / (r["tick_end_t"] + CMD_STEP_T))
+    assert "command steps between ticks" in fixedpoint.format_cycles(r)
     assert r["over_by_t"] == max(0, longest - r["budget_t"])
     assert r["fits"] == all(a["fits"] for wl in fixedpoint.REPORTED
                             for a in r["workloads"][wl])
@@ -167,12 +179,15 @@ def _check_report(r):
 def test_report_at_a_fitting_rate(at_25):
     _check_report(at_25)
     assert at_25["rate_hz"] == 25 and at_25["budget_t"] == 80_000
+    assert at_25["command_step_fits"]
 
 
 def test_report_at_a_rate_that_does_not_fit(at_100):
     r = at_100
     _check_report(r)
     assert not r["fits"] and r["over_by_t"] > 0 and r["highest_rate_hz"] < 100
+    assert not r["command_step_fits"] and r["highest_rate_hz_with_command_step"] < \
+        r["highest_rate_hz"]
     assert "does not fit" in fixedpoint.format_cycles(r)
     for a in r["workloads"]["worst"]:
         # at the rate each axis overran, or runs on the (lighter) safe set an overrun in the

@@ -48,8 +48,6 @@ FW_VERSION      EQU 2
 WAIT_LOOPS      EQU 30
 CMD_DEADLINE    EQU TICK_16T - (CMD_STEP_T + 15) / 16 ; tick time after which
                                         ; no command step starts (it would reach the edge)
-CMD_DEADLINE_SHORT EQU TICK_16T - (CMD_STEP_SHORT_T + 15) / 16 ; the same, for
-                                        ; a step that is not a hill record's
 CQ_DEPTH        EQU 32                  ; command queue entries (a power of two, at most 32):
                                         ; two whole sets back to back (22 frames) fit
 
@@ -162,7 +160,9 @@ hb_hist         EQU hb_last + 1         ; byte: the last eight heartbeats, bit s
 hb_broken       EQU hb_hist + 1         ; byte: the bits set in hb_hist
 js_raw          EQU hb_broken + 1       ; 8 bytes: the JOINT_STATE frame being checked (ISR)
 js_bad          EQU js_raw + 8          ; byte: joint states refused (DLC, CRC, TICK; saturating)
-RAM_CLEAR       EQU js_bad + 1 - RAM_START
+h_stage         EQU js_bad + 1          ; byte: k + 1 of the hill record at the head whose
+                                        ; peak-force check is the next step (0: none)
+RAM_CLEAR       EQU h_stage + 1 - RAM_START
 
         ORG ROM_START
 reset:
@@ -301,26 +301,9 @@ main_halt:
         halt
         jr main
 main_cmd:                               ; command frames wait: one step, if it ends before
-        push hl                         ; the next timer edge (a tick is never held off):
-        ld de, CMD_DEADLINE_SHORT       ; a hill record's peak-force check makes its step
-        ld a, (c_stage)                 ; the longest, the others fit a shorter guard
+        ld de, CMD_DEADLINE             ; the next timer edge (a tick is never held off)
         or a
-        jr nz, main_guard
-        ld a, (cq_head)
-        CQ_OFFSET                       ; HL = 10 i: the entry's offset in cq_buf
-        ld bc, cq_buf
-        add hl, bc
-        ld a, (hl)                      ; k of the head frame
-        cp K_OBS0_P
-        jr z, main_long
-        cp K_OBS1_P
-        jr nz, main_guard
-main_long:
-        ld de, CMD_DEADLINE
-main_guard:
-        pop hl                          ; HL = the time read at main
-        or a
-        sbc hl, de
+        sbc hl, de                      ; HL = the time read at main
         jr nc, main_halt
         ei
         call cmd_step
@@ -930,9 +913,11 @@ rx_exit:
 
 ; ---------------------------------------------------------------------------------------------
 ; cmd_step -- one step of command acceptance, in the main line between ticks: the frame at the
-; head of the command queue (records in one step, a COMMIT in three: checks and row limits;
-; set CRC and, accepted, the swap; the written set restarted from the committed one). Each
-; step is short (at most about 1 700 T), so a tick is never held off by more than one.
+; head of the command queue (records in one step, a hill's record in two: E2E and the field
+; limits, then the peak-force check and the record taken; a COMMIT in three: checks and row
+; limits; set CRC and, accepted, the swap; the written set restarted from the committed
+; one). Every step fits CMD_STEP_T (tests/test_acceptance.py), so the main loop starts none
+; within it of the next timer edge and a tick is never held off.
 ;   CMD record k: checked by rx_e2e (DLC 8, alive counter of the pending set, CRC) and
 ;     rec_limits, then six bytes into the written set at 6k and bit k of rx_mask
 ;   COMMIT: checked by rx_e2e, then SEQ = last + 1, rx_mask = RECORDS, no record out of
@@ -947,6 +932,9 @@ cmd_step:
         cp 2
         jp z, cs_stage2
         jp nc, cs_stage3
+        ld a, (h_stage)
+        or a
+        jr nz, cs_hill                  ; a hill record's second step
         ld a, (cq_head)                 ; the head entry: k, DLC, 8 data bytes
         CQ_OFFSET                       ; HL = 10 i: the entry's offset in cq_buf
         ld de, cq_buf
@@ -972,6 +960,8 @@ cmd_step:
         ld a, l
         call rec_limits                 ; the record's values inside the build-time limits?
         pop hl
+        jr c, cs_hill_next              ; a hill's record: its peak-force check comes next
+cmd_rec_judged:
         jr z, cmd_rec_ok
         ld a, 1
         ld (rx_bad), a                  ; the pending set cannot be committed
@@ -981,35 +971,44 @@ cmd_step:
 cmd_rec_ok:
         ld a, l                         ; ---- a record of the pending set: k = L
         add a, a
-        add a, l
-        add a, a                        ; 6k
-        ld e, a
-        ld d, 0
-        ld ix, (p_w)
-        add ix, de
-        push ix
-        pop de
-        push hl
-        ld hl, rx_frame
-        ld bc, 6
-        ldir                            ; six payload bytes into the written set
-        pop bc                          ; C = k
-        ld hl, 1
-        inc c
-cmd_bit:
-        dec c
-        jr z, cmd_bit_done
-        add hl, hl
-        jr cmd_bit
-cmd_bit_done:
-        ld de, (rx_mask)
-        ld a, l
-        or e
+        ld c, a
+        ld b, 0                         ; BC = 2k
+        ld hl, rec_bits
+        add hl, bc
+        ld a, (rx_mask)                 ; bit k of rx_mask
+        or (hl)
         ld (rx_mask), a
-        ld a, h
-        or d
+        inc hl
+        ld a, (rx_mask + 1)
+        or (hl)
         ld (rx_mask + 1), a
+        ld a, c
+        add a, c
+        add a, c                        ; 6k
+        ld e, a
+        ld d, b
+        ld hl, (p_w)
+        add hl, de
+        ex de, hl
+        ld hl, rx_frame
+        ld c, 6                         ; (B = 0)
+        ldir                            ; six payload bytes into the written set
         jp cmd_pop
+cs_hill_next:                           ; the entry stays at the head, rx_frame keeps it
+        inc l
+        ld a, l
+        ld (h_stage), a                 ; k + 1
+        ret
+cs_hill:                                ; ---- a hill's record, step 2: A = k + 1
+        dec a
+        ld l, a
+        ld h, 0                         ; HL = k
+        xor a
+        ld (h_stage), a
+        push hl
+        call rec_peak                   ; the peak force the record's iota and gain give
+        pop hl
+        jr cmd_rec_judged
 cs_commit:                              ; ---- COMMIT, stage 1
         ld a, 1
         ld (c_stage), a
@@ -1158,10 +1157,11 @@ rej_counted:
 
 ; ---------------------------------------------------------------------------------------------
 ; rec_limits -- are the values of command record k inside the build-time limits (LIM_*)?
+;   (impctl.firmware.acceptance.record_within_limits: for a hill's record with rec_peak)
 ;   in:       A = k, rx_frame = the record
-;   out:      Z inside, NZ outside (impctl.firmware.acceptance.record_within_limits)
-;   clobbers: AF, BC, DE, HL, IX;  T-states: up to about 900, 3 400 for a hill's record
-;             (two shift-add multiplies: mul16s is not re-entrant)
+;   out:      NC: Z inside, NZ outside; a hill's record inside its field limits: C,
+;             its peak-force check (rec_peak) still to come, as cmd_step's next step
+;   clobbers: AF, BC, DE, HL, IX;  T-states: up to about 900
 ; ---------------------------------------------------------------------------------------------
 rec_limits:
         ld ix, rx_frame
@@ -1181,7 +1181,18 @@ rec_limits:
 rec_hill:
         inc hl
         call lim_table
-        ret nz
+        ret nz                          ; (lim_table leaves CF clear)
+        scf
+        ret
+
+; ---------------------------------------------------------------------------------------------
+; rec_peak -- a hill's record inside its field limits: is the peak force its iota and gain
+;   give at most the limit (gain^2 <= LIM_HILL_C iota)?
+;   in:       rx_frame = the record;  out: Z inside, NZ outside
+;   clobbers: AF, BC, DE, HL, IX;  T-states: about 1 700 (two mul16s)
+; ---------------------------------------------------------------------------------------------
+rec_peak:
+        ld ix, rx_frame
         ld a, 0
         call abs_at                     ; HL = iota (> 0)
         ld de, LIM_HILL_C
@@ -1579,6 +1590,8 @@ abs_at_raw:
         ex de, hl
         ret
 
+rec_bits:                               ; bit k of rx_mask, records 0..9 (PARAM_RECORDS)
+        DW 1, 2, 4, 8, 16, 32, 64, 128, 256, 512
 rec_lim_ptrs:                           ; field limits of records 0..9 (PARAM_RECORDS)
         DW lim_any, lim_kdiag, lim_koff, lim_damp, lim_force
         DW lim_any, lim_hill, lim_any, lim_hill, lim_lims

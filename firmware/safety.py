@@ -59,12 +59,10 @@ def activation(last: dict[int, int] | None,
     return HB_ACTIVATE, dict(commits)
 
 
-CMD_STEP_T = 4200
-"""T-states the longest command-acceptance step may take (cmd_step, a hill record with its
-peak-force check): none starts later than this before the next timer edge, so a step never
-holds a tick off."""
-CMD_STEP_SHORT_T = 2400
-"""The same for every other step (records, the COMMIT's stages)."""
+CMD_STEP_T = 2400
+"""T-states the longest command-acceptance step may take (cmd_step: a record, either step of a
+hill's record, a COMMIT's stage): none starts later than this before the next timer edge, so a
+step never holds a tick off."""
 SAFE_RATE_LIMIT = 512  # DAC counts per tick: gravity support in the first tick after a reset
 
 
@@ -85,4 +83,4 @@ def constants() -> dict[str, int]:
             "SAFE_STALE": SAFE_STALE, "SAFE_OVERRUN": SAFE_OVERRUN, "SAFE_PARTIAL": SAFE_PARTIAL,
             "SAFE_SUPERVISORS": SAFE_SUPERVISORS, "HB_BREAKS": HB_BREAKS,
             "HB_TIMEOUT": HB_TIMEOUT_TICKS, "STALE_TICKS": STALE_TICKS, "CMD_STEP_T": CMD_STEP_T,
-            "CMD_STEP_SHORT_T": CMD_STEP_SHORT_T, "HB_ACTIVATE": HB_ACTIVATE}
+            "HB_ACTIVATE": HB_ACTIVATE}

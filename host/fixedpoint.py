@@ -272,12 +272,12 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     are not the workload's full work.
 
     The command path: command frames are taken a step at a time between ticks, and no step
-    starts within ``safety.CMD_STEP_T`` (a hill record's, the longest) of the next edge.
+    starts within ``safety.CMD_STEP_T`` (the longest step's T-states) of the next edge.
     ``tick_end_t`` is the latest end of a worst or worst+command tick after its edge (wall
     time, halts included), ``command_gap_t`` the period left after it, ``command_step_fits``
     whether the longest step fits there, and ``highest_rate_hz_with_command_step`` the
-    highest rate whose period holds that tick and the step: above it a hill record waits for
-    a shorter tick, and a set can take many periods or not commit.
+    highest rate whose period holds that tick and a step: above it the commands wait for a
+    shorter tick, and a set can take many periods or not commit.
     """
     own_build = fw is None
     fw = fw or cached("axis", rate_hz)
@@ -354,8 +354,8 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     out["over_by_t"] = max(0, longest - budget)
     out["over_by_pct"] = 100 * out["over_by_t"] / budget
     out["highest_rate_hz"] = math.floor(clock_hz / longest) if longest else None
-    # the command path: steps run between ticks, none starting within CMD_STEP_T (a hill
-    # record's, the longest) of the next edge
+    # the command path: steps run between ticks, none starting within CMD_STEP_T of the
+    # next edge
     end = max(a["tick_end_t"] for wl in ("worst", "worst+command") for a in w[wl])
     out["tick_end_t"] = end
     out["command_gap_t"] = budget - end
@@ -404,8 +404,8 @@ def format_cycles(r: dict) -> str:
                      f"{r['highest_rate_hz']} Hz")
     if "command_gap_t" in r:
         step = r["command_step_t"]
-        verdict = ("a hill record's step fits after the longest tick" if r["command_step_fits"]
-                   else "a hill record waits for a shorter tick")
+        verdict = ("it fits after the longest tick" if r["command_step_fits"]
+                   else "after the longest tick none starts, and commands wait for a shorter one")
         gap = max(0, r["command_gap_t"])
         lines.append(f"  command steps between ticks: the longest tick ends {r['tick_end_t']} T "
                      f"after its edge, leaving {gap} T; the longest step needs {step} T: "

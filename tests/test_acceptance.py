@@ -130,8 +130,8 @@ def test_fuzz_finds_no_crash_and_no_invalid_acceptance(capsys):
 
 def test_every_command_step_fits_the_guard_before_the_timer_edge():
     """cmd_step runs between ticks and never starts within CMD_STEP_T of the next timer edge:
-    every step (a record, a hill record with its peak-force check, each COMMIT stage) must
-    take at most CMD_STEP_T, whatever the frame. T-states are exact: measured, not timed."""
+    every step (a record, each of a hill record's two, each COMMIT stage) must take at most
+    CMD_STEP_T, whatever the frame. T-states are exact: measured, not timed."""
     from impctl.emulator.profiler import Profiler
     from impctl.firmware.safety import CMD_STEP_T
 
@@ -145,29 +145,32 @@ def test_every_command_step_fits_the_guard_before_the_timer_edge():
             board.run_until(board.t + 8000)
         commands_done(board, FW.image.symbols)
     rep = prof.report()["cmd_step"]
-    assert rep["calls"] == 13 * len(_valid_sets())  # ten records and three COMMIT stages
+    # ten records, the two hills' second steps and three COMMIT stages
+    assert rep["calls"] == 15 * len(_valid_sets())
     assert rep["max_t"] <= CMD_STEP_T
     assert board.read_ram(FW.image.symbols["commits"], 1)[0] == len(_valid_sets())
 
 
-def test_every_step_but_a_hill_records_fits_the_short_guard():
-    """The main loop starts a step under the short guard unless the queue's head is a hill's
-    record (its peak-force check takes two products): every other step must fit it."""
+def test_a_hill_record_takes_two_steps_the_peak_check_in_the_second():
+    """A hill's record: E2E and its field limits in one step, the peak-force check (two
+    products) and the record taken in the next; every other record in one step."""
     from impctl.emulator.profiler import Profiler
-    from impctl.firmware.safety import CMD_STEP_SHORT_T
 
     hill_records = {BASE + k for k, name in enumerate(PARAM_RECORDS) if name.endswith("_P")}
     enc = Encoder()
-    for p in _valid_sets():
-        for msg in enc.frames(p, full=True):
+    for p in _valid_sets()[:2]:
+        for msg in enc.frames(p, full=True)[:-1]:
             board = Board(FW.rom, BoardConfig(node_id=2, rate_hz=5))
             board.run_until(20_000)
             prof = Profiler(FW.routines, board.core)
             board.deliver(msg)
             board.run_until(board.t + 8000)
             commands_done(board, FW.image.symbols)
-            if msg.arbitration_id not in hill_records:
-                assert prof.report()["cmd_step"]["max_t"] <= CMD_STEP_SHORT_T, msg
+            rep = prof.report()
+            two = msg.arbitration_id in hill_records
+            assert rep["cmd_step"]["calls"] == (2 if two else 1), msg
+            assert rep.get("rec_peak", {"calls": 0})["calls"] == (1 if two else 0), msg
+            assert board.read_ram(FW.image.symbols["h_stage"], 1)[0] == 0
 
 
 def test_the_joint_state_interrupt_addresses_its_tables_within_one_page():

@@ -272,12 +272,15 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     are not the workload's full work.
 
     The command path: command frames are taken a step at a time between ticks, and no step
-    starts within ``safety.CMD_STEP_T`` (the longest step's T-states) of the next edge.
+    starts within ``safety.CMD_STEP_T`` (the longest step's T-states) of the next edge:
+    none starts from ``command_deadline_t`` (:func:`step_deadline_t`, the firmware's guard).
     ``tick_end_t`` is the latest end of a worst or worst+command tick after its edge (wall
-    time, halts included), ``command_gap_t`` the period left after it, ``command_step_fits``
-    whether the longest step fits there, and ``highest_rate_hz_with_command_step`` the
-    highest rate whose period holds that tick and a step: above it the commands wait for a
-    shorter tick, and a set can take many periods or not commit.
+    time, halts included; measured in the stretched period where the rate overran), and
+    ``command_gap_t`` the period left after it (negative where the ticks outlast the period).
+    ``command_step_fits``: that tick ends before the guard, so a step can start after it;
+    ``highest_rate_hz_with_command_step`` the highest rate whose period holds that tick and
+    a step: above it the commands wait for a shorter tick, and a set can take many periods
+    or not commit.
     """
     own_build = fw is None
     fw = fw or cached("axis", rate_hz)
@@ -360,13 +363,28 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     out["tick_end_t"] = end
     out["command_gap_t"] = budget - end
     out["command_step_t"] = CMD_STEP_T
-    out["command_step_fits"] = out["command_gap_t"] >= CMD_STEP_T
-    out["highest_rate_hz_with_command_step"] = math.floor(clock_hz / (end + CMD_STEP_T))
+    out["command_deadline_t"] = step_deadline_t(budget)
+    out["command_step_fits"] = end < out["command_deadline_t"]
+    # the shortest period (in the firmware's 16-T units) whose deadline the tick ends before
+    shortest = 16 * ((end + 16 * _step_16t()) // 16 + 1)
+    out["highest_rate_hz_with_command_step"] = math.floor(clock_hz / shortest)
     out["faults"] = sorted({k for wl in WORKLOADS for a in w[wl] for k in a["faults"]})
     out["measured_on_safe_set"] = any(a.get("safe_measured") for wl in REPORTED for a in w[wl])
     out["routines_axis"] = PROFILED_AXIS
     out["late_deliveries"] = late
     return out
+
+
+def _step_16t() -> int:
+    """CMD_STEP_T in the 16-T units of PORT_TICK_TIME, rounded up (as axis.asm's guard)."""
+    return (CMD_STEP_T + 15) // 16
+
+
+def step_deadline_t(budget_t: int) -> int:
+    """The tick time (T-states after the edge) from which the main loop starts no command
+    step: axis.asm's CMD_DEADLINE, TICK_16T - ceil(CMD_STEP_T / 16), in T-states. The main
+    loop reads the time a few T-states after a tick's end (PORT_TICK_DONE)."""
+    return 16 * (budget_t // 16 - _step_16t())
 
 
 def format_cycles(r: dict) -> str:
@@ -403,12 +421,15 @@ def format_cycles(r: dict) -> str:
                      f"{r['over_by_t']} T ({r['over_by_pct']:.1f} %); highest rate that fits: "
                      f"{r['highest_rate_hz']} Hz")
     if "command_gap_t" in r:
-        step = r["command_step_t"]
-        verdict = ("it fits after the longest tick" if r["command_step_fits"]
-                   else "after the longest tick none starts, and commands wait for a shorter one")
-        gap = max(0, r["command_gap_t"])
+        if r["command_step_fits"]:
+            verdict = "one starts after the longest tick"
+        elif r["command_gap_t"] > 0:
+            verdict = "after the longest tick none starts, and commands wait for a shorter one"
+        else:
+            verdict = "the ticks outlast the period: no room for one"
         lines.append(f"  command steps between ticks: the longest tick ends {r['tick_end_t']} T "
-                     f"after its edge, leaving {gap} T; the longest step needs {step} T: "
+                     f"after its edge, leaving {max(0, r['command_gap_t'])} T; a step (at most "
+                     f"{r['command_step_t']} T) starts only before {r['command_deadline_t']} T: "
                      f"{verdict} (both fit up to {r['highest_rate_hz_with_command_step']} Hz)")
     for wl, axes in r["workloads"].items():
         for a in axes:

@@ -54,6 +54,9 @@ def run_rig(sc: Scenario, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | No
     sup = Supervisor(rig)
     duration = sc.duration_s if duration_s is None else duration_s
     ticks = round(duration * rate_hz)
+    # the scenario's clock is the boards' period, a whole number of T-states (28 571 T at
+    # 70 Hz, not 1/70 s), as the plant's and the twins' are
+    period_hz = rig.clock_hz / rig.budget_t
     sense_every = max(1, round(rate_hz / sc.sense_rate_hz))
     traj = closedloop.Trajectory()
     held: list[ImpedanceCommand | None] = []
@@ -65,7 +68,7 @@ def run_rig(sc: Scenario, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | No
         """Sense at time t and send what the tick that starts at t needs."""
         nonlocal sensed
         inv = sc.invader.position(t) if sc.invader is not None else None
-        if inv is not None and round(t * rate_hz) % sense_every == 0:
+        if inv is not None and round(t * period_hz) % sense_every == 0:
             sensed = inv
         sup.period(sc.command_for(t, sensed))
 
@@ -74,10 +77,10 @@ def run_rig(sc: Scenario, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | No
     for k in range(ticks):
         if fault is not None:
             fault(rig, sup, k)
-        t = k / rate_hz
+        t = k / period_hz
         inv = sc.invader.position(t) if sc.invader is not None else None
         traj.record(t, plant, rig.torques(), inv)
-        rig.step(midway=lambda k=k: command((k + 1) / rate_hz))
+        rig.step(midway=lambda k=k: command((k + 1) / period_hz))
         held.append(_held_command(rig, sup))
         if on_period is not None:
             on_period(traj, rig)

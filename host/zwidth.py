@@ -334,14 +334,17 @@ def plot(trials: list[Trial], path: Path) -> Path:
     return save_with_legend(fig, handles, path, dpi=120, top=0.94)
 
 
+def design_label(field_every: int, latency: float) -> str:
+    """The float engine's law in words, " (...)" ("" for the whole law with no latency)."""
+    parts = [f"the field every {field_every} ticks, a tick late"] if field_every != 1 else []
+    parts += [f"torque at {latency:g} of the period"] if latency else []
+    return f" ({'; '.join(parts)})" if parts else ""
+
+
 def _float_design(trials: list[Trial]) -> str:
-    """The float engine's law, for the plot's legend ("" for the whole law, no latency)."""
+    """The float engine's law, for the plot's legend."""
     t = next((t for t in trials if t.engine == "float"), None)
-    if t is None:
-        return ""
-    parts = [f"field every {t.field_every} ticks"] if t.field_every != 1 else []
-    parts += [f"torque at {t.latency:g} T"] if t.latency else []
-    return f" ({', '.join(parts)})" if parts else ""
+    return "" if t is None else design_label(t.field_every, t.latency)
 
 
 STANDARD_RATES = (25, 50, 100)
@@ -367,8 +370,9 @@ def measure(rate_hz: int, engine: str = "rig", ks=K_GRID, bs=B_GRID, core: str =
                       progress=progress, field_every=field_every, latency=latency)
     else:
         ks, bs = sorted({t.k for t in trials}), sorted({t.b for t in trials})
-        floats = [t for t in trials if t.engine == "float"] or [Trial("float", 0, "", 0, 0)]
-        field_every, latency = floats[0].field_every, floats[0].latency
+        first = next((t for t in trials if t.engine == "float"), None)
+        if first is not None:
+            field_every, latency = first.field_every, first.latency
     return {"rates_hz": list(rates), "engines": list(engines), "k_grid": list(ks),
             "b_grid": list(bs), "criteria": {"settle_window_s": SETTLE_WINDOW_S,
                                              "amplitude_m": AMPLITUDE_M,
@@ -424,12 +428,8 @@ def format_report(r: dict) -> str:
         where = "none held" if box is None else (
             f"K ≤ {box['k_max']:g} N/m with b {box['b_min']:g}–{box['b_max']:g} N·s/m"
             + (f" ({box['k_fail']:g} N/m not held)" if box.get("k_fail") else ""))
-        law = []
-        if e.get("field_every", 1) != 1:
-            law.append(f"the field every {e['field_every']} ticks, a tick late")
-        if e.get("latency"):
-            law.append(f"torque at {e['latency']:g} of the period")
-        law = f" ({'; '.join(law)})" if law else ""
+        law = design_label(e.get("field_every", 1), e.get("latency", 0.0)) \
+            if e["engine"] == "float" else ""
         lines.append(f"  {e['engine']:>10s} {e['rate_hz']:6g} Hz: {e['held']:3d}/{e['trials']}"
                      f" held; largest held box {where}{law}")
     for f in r.get("files", []):

@@ -6,7 +6,9 @@ stiffness valley, the hills, the commanded force) — is formed from the joint s
 at every ``every``-th tick and takes effect ``late`` ticks after that sample, held until the
 next one arrives; the **damping**, the projection onto the Jacobian's columns and the gravity
 compensation are formed every tick from that tick's state. With ``every=1, late=0`` it is the
-plain law (``Impedance.torque``).
+plain law (``Impedance.torque``, to float rounding: the damping is added after the field). In
+the first ``late`` ticks no field has arrived yet: the arm has damping and gravity support
+only, as a controller whose first field is still being formed.
 
 Run it on the float plant with ``closedloop.run_float(..., controller=FieldEvery(2, 1))``:
 what the design would render, before any firmware is written for it.
@@ -22,6 +24,7 @@ import numpy as np
 from . import spherical
 from .command import ImpedanceCommand
 from .impedance import Damping, GravityCompensation
+from .params import DEFAULT_ARM, ArmParams
 
 Array = np.ndarray
 
@@ -33,9 +36,10 @@ class FieldEvery:
 
     every: int = 2
     late: int = 1
-    _tick: int = 0
-    _due: deque = field(default_factory=deque)
-    _held: Array = field(default_factory=lambda: np.zeros(3))
+    arm: ArmParams = DEFAULT_ARM
+    _tick: int = field(default=0, init=False, repr=False)
+    _due: deque = field(default_factory=deque, init=False, repr=False)
+    _held: Array = field(default_factory=lambda: np.zeros(3), init=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.every < 1 or self.late < 0:
@@ -43,7 +47,7 @@ class FieldEvery:
                              f"{self.every}, late={self.late}")
 
     def torque(self, t: float, command: ImpedanceCommand, q: Array, qd: Array) -> Array:
-        imp = command.impedance()
+        imp = command.impedance(self.arm)
         x = spherical.forward(q, imp.arm)
         jac = spherical.jacobian(q, imp.arm)
         v = jac @ qd

@@ -167,9 +167,14 @@ def _check_report(r):
     assert r["tick_end_t"] == max(ends) >= longest
     assert r["command_gap_t"] == r["budget_t"] - r["tick_end_t"]
     assert r["command_step_t"] == CMD_STEP_T
-    assert r["command_step_fits"] == (r["command_gap_t"] >= CMD_STEP_T)
-    assert r["highest_rate_hz_with_command_step"] == \
-        math.floor(r["clock_hz"] / (r["tick_end_t"] + CMD_STEP_T))
+    # the firmware's guard: TICK_16T - ceil(CMD_STEP_T / 16), in 16-T units
+    deadline = 16 * (r["budget_t"] // 16 - (CMD_STEP_T + 15) // 16)
+    assert r["command_deadline_t"] == deadline == fixedpoint.step_deadline_t(r["budget_t"])
+    assert r["command_step_fits"] == (r["tick_end_t"] < deadline)
+    top = r["highest_rate_hz_with_command_step"]
+    period = round(r["clock_hz"] / top)
+    assert r["tick_end_t"] < fixedpoint.step_deadline_t(period)
+    assert r["tick_end_t"] >= fixedpoint.step_deadline_t(round(r["clock_hz"] / (top + 1)))
     assert "command steps between ticks" in fixedpoint.format_cycles(r)
     assert r["over_by_t"] == max(0, longest - r["budget_t"])
     assert r["fits"] == all(a["fits"] for wl in fixedpoint.REPORTED

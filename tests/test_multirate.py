@@ -20,7 +20,8 @@ def test_every_tick_and_no_delay_is_the_plain_law() -> None:
     sc = figure3(0)
     plain = closedloop.run_float(sc, rate_hz=100, duration_s=0.5)
     mr = closedloop.run_float(sc, rate_hz=100, duration_s=0.5, controller=FieldEvery(1, 0))
-    assert np.allclose(np.array(mr.tau), np.array(plain.tau), rtol=1e-12, atol=1e-12)
+    # to float rounding: the damping is added after the field (torques of 1-20 N·m)
+    assert np.allclose(np.array(mr.tau), np.array(plain.tau), rtol=1e-9, atol=1e-9)
 
 
 def test_the_field_is_held_and_late_and_the_damping_is_not() -> None:
@@ -40,7 +41,7 @@ def test_the_field_is_held_and_late_and_the_damping_is_not() -> None:
         held = np.zeros(3) if k == 0 else fields[2 * ((k - 1) // 2)]
         damping = np.asarray(cmd.b) @ (np.asarray(cmd.v0) - jac @ qd)
         want = jac.T @ (held + damping) + spherical.gravity(q)
-        assert np.allclose(tau, want, rtol=1e-12, atol=1e-12), k
+        assert np.allclose(tau, want, rtol=1e-9, atol=1e-9), k
     with pytest.raises(ValueError, match="every ≥ 1"):
         FieldEvery(0, 1)
 

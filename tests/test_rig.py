@@ -221,7 +221,8 @@ def test_the_sliced_rig_runs_the_stiffness_axis_first_and_moves_as_the_exact_rig
     sliced rig then writes every DAC value at the same T-state as the exact rig and the plant
     follows the same states, bit for bit (frames of one burst may still take the bus in
     another order, a few T-states apart); at 70 Hz, where that partial comes about 18 600 T
-    after the edge, no armed axis drops to the safe set for a partial a slice late."""
+    after the edge, the sliced rig's axes hold the safe set exactly when the exact rig's do
+    (with the order 1, 2, 3 they dropped to it for a partial the slicing made late)."""
     from impctl.firmware.golden import STIFF_AXIS
     from impctl.host import faults
 
@@ -232,7 +233,8 @@ def test_the_sliced_rig_runs_the_stiffness_axis_first_and_moves_as_the_exact_rig
         [b.dac_history for b in exact.rig.boards.values()]
     assert np.array_equal(np.array(sliced.traj.q), np.array(exact.traj.q))
     assert sliced.rig.plant.q.tobytes() == exact.rig.plant.q.tobytes()
-    r = run_rig(faults.base_scenario(), rate_hz=70, duration_s=0.6)
-    sym = r.rig.fw.image.symbols
-    assert all(b.read_ram(sym["safe"], 1)[0] == 0 and b.overruns == 0
-               for b in r.rig.boards.values())
+    sliced, exact = (run_rig(faults.base_scenario(), rate_hz=70, duration_s=0.6, exact=e)
+                     for e in (False, True))
+    assert faults._status_ticks(sliced.rig) == faults._status_ticks(exact.rig)
+    assert [b.dac_history for b in sliced.rig.boards.values()] == \
+        [b.dac_history for b in exact.rig.boards.values()]

@@ -246,6 +246,14 @@ class Rig:
             b.trim(keep)
         del self.bus.frames[:-keep]
 
+    def slice_grid(self) -> tuple[tuple[float, float], ...]:
+        """The plant's slices in each period: (the fraction of the period at which each ends,
+        as ``dac_latency`` gives them, its duration in s, as ``step`` integrates it). A twin
+        that integrates on them steps the plant as the rig does."""
+        ends = [*range(self.slice_t, self.budget_t, self.slice_t), self.budget_t]
+        return tuple((e / self.budget_t, (e - s) / self.clock_hz)
+                     for s, e in zip([0, *ends], ends, strict=False))
+
     def dac_latency(self, ticks: int) -> np.ndarray:
         """(ticks × 3) fractions of each control period at which each axis's new torque took
         effect in the plant: the end of the slice in which its board wrote the DAC (the plant

@@ -256,7 +256,9 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
     r["files"] = [str(p) for p in zwidth.write(trials, _out_dir(args.out))] if args.out else []
     if args.write_limits:
         cmd = f"impctl zwidth --rate {args.rate} --engine rig --write-limits"
-        table = zwidth.limits_table(r, domain.RENDER_MARGIN, cmd)
+        previous = json.loads(domain.RENDER_LIMITS_PATH.read_text()) \
+            if domain.RENDER_LIMITS_PATH.exists() else None
+        table = zwidth.limits_table(r, domain.RENDER_MARGIN, cmd, trials, previous)
         domain.RENDER_LIMITS_PATH.write_text(json.dumps(table, indent=1) + "\n")
         r["files"].append(str(domain.RENDER_LIMITS_PATH))
         # the scenarios' own commands must still be accepted: say which no longer are
@@ -591,7 +593,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "instead of measuring")
     zw.add_argument("--write-limits", action="store_true",
                     help="derive the acceptance limits of every measured rate from the rig's "
-                         "largest held box (protocol/render_limits.json)")
+                         "held region (protocol/render_limits.json): a rate keeps its box "
+                         "while the rig still holds it throughout, else gets the largest "
+                         "held box")
     zw.add_argument("--json", action="store_true")
     zw.set_defaults(func=cmd_zwidth)
 

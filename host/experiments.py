@@ -98,14 +98,16 @@ def run(args: RunOptions) -> dict:
         # T-state a tick.
         latency = rig.dac_latency(len(traj.t))
         period_hz = rig.clock_hz / rig.budget_t
+        grid = rig.slice_grid()  # and integrate the plant on the rig's slices
         twin = closedloop.run_float(sc, rate_hz=period_hz, duration_s=len(traj.t) / period_hz,
                                     latency=latency, differenced_rates=True, commands=r.held,
-                                    tau0=traj.tau[0])
+                                    tau0=traj.tau[0], grid=grid)
         dev = np.linalg.norm(np.array(traj.x) - np.array(twin.x), axis=1)
         # ... and the golden integer law on the same plant: the rig, to the bit
         gold = closedloop.run_float(sc, rate_hz=period_hz, duration_s=len(traj.t) / period_hz,
                                     latency=latency, differenced_rates=True, commands=r.held,
-                                    tau0=traj.tau[0], controller=GoldenLaw(int(args.rate)))
+                                    tau0=traj.tau[0], controller=GoldenLaw(int(args.rate)),
+                                    grid=grid)
         dev_golden = np.linalg.norm(np.array(traj.x) - np.array(gold.x), axis=1)
         boards = rig.boards.values()
         extra = {
@@ -337,7 +339,9 @@ def format_report(r: dict) -> str:
         lines.append(f"  vs float twin      {r['max_deviation_from_float_m'] * 1000:9.2f} mm max")
         if "max_deviation_from_golden_m" in r:
             gold = r["max_deviation_from_golden_m"] * 1000
-            lines.append(f"  vs golden twin     {gold:9.2g} mm max  (integer law off the boards)")
+            same = " : the same trajectory, bit for bit" if gold == 0 else ""
+            lines.append(f"  vs golden twin     {gold:9.2g} mm max  (integer law off the "
+                         f"boards{same})")
         lines.append(f"  bus load           {r['bus_load'] * 100:9.2f} % of {r['bitrate'] / 1e6:g}"
                      f" Mbit/s ({r['frames']} frames, {r['rx_lost']} lost)")
         if r.get("exact"):

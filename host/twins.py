@@ -32,7 +32,7 @@ class GoldenLaw:
         counts = to_counts(q)
         last = counts if self._last is None else self._last
         self._last = counts
-        params = params_from_command(command)
+        params = params_from_command(command, rate_hz=self.c.rate_hz)  # its build's limits
         out = []
         for n in AXES:
             dq = golden.s16(counts[n - 1] - last[n - 1])

@@ -382,15 +382,30 @@ def measure(rate_hz: int, engine: str = "rig", ks=K_GRID, bs=B_GRID, core: str =
             "summary": summary(trials), "trials": trials}
 
 
-def limits_table(report: dict, margin: float, command: str) -> dict:
-    """The rig's largest held boxes as the acceptance table ``protocol/render_limits.json``
+def box_held(trials: list[Trial], box: dict) -> bool:
+    """Is every grid point of ``box`` (stiffness up to k_max, damping b_min..b_max) among
+    ``trials`` (one engine, one rate) held in every case?"""
+    inside = [t for t in trials
+              if t.k <= box["k_max"] + 1e-9 and box["b_min"] - 1e-9 <= t.b <= box["b_max"] + 1e-9]
+    return bool(inside) and all(t.held for t in inside)
+
+
+def limits_table(report: dict, margin: float, command: str, trials: list[Trial] | None = None,
+                 previous: dict | None = None) -> dict:
+    """The rig's held boxes as the acceptance table ``protocol/render_limits.json``
     (:func:`impctl.firmware.domain.render_limits`): ``margin`` is the fraction of the box's
     stiffness the firmware gives up (0: the box's corners, measured held, are accepted, and
-    ``k_fail`` says how far the first stiffness not held lies beyond)."""
+    ``k_fail`` says how far the first stiffness not held lies beyond). A rate of the
+    ``previous`` table whose box the new ``trials`` still hold throughout keeps it, so that
+    accepted commands stay accepted while the measurement agrees with them; any other rate
+    gets its largest held box (:func:`largest_box`)."""
     rates = {}
     for entry in report["summary"].values():
         if entry["engine"] == "rig" and entry["largest_box"] is not None:
-            rates[str(int(entry["rate_hz"]))] = entry["largest_box"]
+            key = str(int(entry["rate_hz"]))
+            old = (previous or {}).get("rates", {}).get(key)
+            sub = [t for t in trials or [] if t.engine == "rig" and t.rate_hz == entry["rate_hz"]]
+            rates[key] = old if old is not None and box_held(sub, old) else entry["largest_box"]
     if not rates:
         raise ValueError("no rig rate held any box: nothing to derive limits from")
     return {"margin": margin, "command": command, "rates": rates}

@@ -122,6 +122,21 @@ def summarize(scenario: Scenario, traj: Trajectory, tolerance_m: float = 0.005) 
     )
 
 
+def _advance_on(plant: Plant, tau: Array, start: float, end: float, dt: float,
+                grid: Sequence[tuple[float, float]] | None) -> None:
+    """Integrate ``plant`` from fraction ``start`` to ``end`` of a period of ``dt`` s with
+    ``tau`` held: piece by piece where both ends are points of the ``grid`` ((end fraction,
+    duration s) of each piece), else in one go."""
+    if grid:
+        ends = [f for f, _ in grid]
+        if (start == 0.0 or start in ends) and end in ends:
+            for f, d in grid:
+                if start < f <= end:
+                    plant.advance(tau, d)
+            return
+    plant.advance(tau, (end - start) * dt)
+
+
 def run_float(
     scenario: Scenario,
     rate_hz: float = 200.0,
@@ -133,6 +148,7 @@ def run_float(
     controller: Controller | None = None,
     commands: Sequence[ImpedanceCommand | None] | None = None,
     tau0: Array | None = None,
+    grid: Sequence[tuple[float, float]] | None = None,
 ) -> Trajectory:
     """Run the float law on the float plant for the scenario.
 
@@ -146,7 +162,10 @@ def run_float(
     accept commands between ticks, so a new one takes effect a tick or a few after it was
     sent); None, or ticks past its end, use the scenario's own schedule. ``tau0`` is the
     torque the actuators hold when the run starts (default zero), until the first tick's
-    new torque takes effect.
+    new torque takes effect. ``grid``: the pieces the rig integrates each period in, as (the
+    fraction of the period at which a piece ends, its duration in s), ascending to 1.0 (its
+    slices, on which the new torques take effect): the twin then steps the plant exactly as
+    the rig does, even where the period is no whole number of slices.
     """
     duration = scenario.duration_s if duration_s is None else duration_s
     plant = Plant(arm=arm, wall=scenario.wall, step_s=step_s, q=joints_for(scenario.start, arm))
@@ -185,10 +204,10 @@ def run_float(
             for axis in np.argsort(lat, kind="stable"):
                 frac = float(min(max(lat[axis], 0.0), 1.0))
                 if frac > done:
-                    plant.advance(held, (frac - done) * dt)
+                    _advance_on(plant, held, done, frac, dt, grid)
                     done = frac
                 held[axis] = tau_new[axis]
             if done < 1.0:
-                plant.advance(held, (1.0 - done) * dt)
+                _advance_on(plant, held, done, 1.0, dt, grid)
             tau_held = tau_new
     return traj

@@ -168,7 +168,7 @@ def test_the_rig_is_the_golden_law_on_the_plant(capsys):
 
     assert main(["run", "figure3", "--duration", "1.5", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
-    assert r["max_deviation_from_golden_m"] < 1e-9
+    assert r["max_deviation_from_golden_m"] == 0.0  # the plant stepped on the rig's slices
     assert r["max_deviation_from_float_m"] > 1e-4  # the twin that is not bit-exact does differ
 
 
@@ -204,16 +204,17 @@ def test_the_exact_rig_delivers_every_frame_at_its_end_and_steps_free_the_same(c
 
 
 def test_the_golden_twin_keeps_the_boards_period_at_any_rate(capsys):
-    """At 70 Hz the boards' period is 28 571 T, not 1/70 s: the twins run on the boards'
-    period (the rig against the golden twin, to float rounding) instead of drifting from the
-    rig by a fraction of a T-state a tick (3.3e-4 m after 1.5 s, before)."""
+    """At 70 Hz the boards' period is 28 571 T, not 1/70 s, and no whole number of slices:
+    the twins run on the boards' period and integrate the plant on the rig's slices (its last
+    one 571 T), so the rig is the golden twin bit for bit, where it drifted from it by a
+    fraction of a T-state a tick (3.3e-4 m after 1.5 s) and then by the plant's steps."""
     import json
 
     from impctl.host.cli import main
 
-    assert main(["run", "figure3", "--rate", "70", "--duration", "1.0", "--json"]) == 0
+    assert main(["run", "contact", "--rate", "70", "--duration", "1.0", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
-    assert r["max_deviation_from_golden_m"] < 1e-9
+    assert r["max_deviation_from_golden_m"] == 0.0
 
 
 def test_the_sliced_rig_runs_the_stiffness_axis_first_and_moves_as_the_exact_rig():

@@ -85,13 +85,18 @@ def test_the_firmware_refuses_damping_below_the_region() -> None:
         assert not acceptance.record_within_limits(k, low)
 
 
+@pytest.mark.parametrize("rate", sorted({DEFAULT_RATE_HZ, 70}))
 @pytest.mark.parametrize("case", zwidth.CASES)
-def test_accepted_corners_are_held_on_the_rig(case: str) -> None:
+def test_accepted_corners_are_held_on_the_rig(case: str, rate: int) -> None:
     """The stiffest accepted K with the least and the most accepted damping, and no stiffness
-    with either, sent over the bus to the rig at the default rate: every one is held."""
-    for k in (LIM.k_max, 0.0):
-        for b in (LIM.b_min, LIM.b_max):
-            t = zwidth.run_trial("rig", DEFAULT_RATE_HZ, case, k, b)
+    with either, sent over the bus to the rig at the default rate and at 70 Hz (the fastest
+    the tick fits with a margin, whose own row of render_limits.json accepts the whole
+    stiffness domain): every one is held."""
+    lim = domain.render_limits(rate)
+    assert lim.measured_rate_hz == rate
+    for k in (lim.k_max, 0.0):
+        for b in (lim.b_min, lim.b_max):
+            t = zwidth.run_trial("rig", rate, case, k, b)
             assert t.via_bus, (k, b)
             assert t.held, t
 
@@ -153,3 +158,24 @@ def test_new_limits_name_the_scenarios_they_would_refuse() -> None:
     assert all("outside K ≤ 300 N/m, b 20–80 N·s/m at 50 Hz" in line for line in refused)
     narrow = {**table, "rates": {"50": {"k_max": 600.0, "b_min": 30.0, "b_max": 35.0}}}
     assert all("b 40" in line for line in zwidth.scenarios_refused(narrow, 50))
+
+
+def test_written_limits_keep_a_box_the_rig_still_holds() -> None:
+    """``--write-limits``: a rate whose accepted box the new measurement holds throughout keeps
+    it (accepted commands stay accepted), even where another box covers more grid points; a
+    rate whose box no longer holds, or a new rate, gets its largest held box."""
+    ok = {(k, b): k <= 300 or (k == 600 and b in (30, 40))
+          for k in (0, 300, 600, 800) for b in (10, 20, 30, 40, 60)}
+    trials = [zwidth.Trial("rig", rate, case, k, b, held=v) for rate in (50, 70)
+              for (k, b), v in ok.items() for case in zwidth.CASES]
+    report = {"summary": zwidth.summary(trials)}
+    assert report["summary"]["rig@50"]["largest_box"]["k_max"] == 300  # 300 × 5 > 600 × 2
+    keep = {"k_max": 600.0, "b_min": 30.0, "b_max": 40.0}
+    gone = {"k_max": 800.0, "b_min": 40.0, "b_max": 40.0}
+    prev = {"rates": {"50": keep, "70": gone}}
+    table = zwidth.limits_table(report, 0.0, "cmd", trials, prev)
+    assert table["rates"]["50"] == keep
+    assert table["rates"]["70"] == report["summary"]["rig@70"]["largest_box"]
+    assert zwidth.limits_table(report, 0.0, "cmd")["rates"]["50"]["k_max"] == 300
+    assert zwidth.box_held([t for t in trials if t.rate_hz == 50], keep)
+    assert not zwidth.box_held([t for t in trials if t.rate_hz == 50], gone)

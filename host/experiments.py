@@ -339,7 +339,7 @@ def format_report(r: dict) -> str:
         lines.append(f"  vs float twin      {r['max_deviation_from_float_m'] * 1000:9.2f} mm max")
         if "max_deviation_from_golden_m" in r:
             gold = r["max_deviation_from_golden_m"] * 1000
-            same = " : the same trajectory, bit for bit" if gold == 0 else ""
+            same = ": the same trajectory, bit for bit" if gold == 0 else ""
             lines.append(f"  vs golden twin     {gold:9.2g} mm max  (integer law off the "
                          f"boards{same})")
         lines.append(f"  bus load           {r['bus_load'] * 100:9.2f} % of {r['bitrate'] / 1e6:g}"

@@ -246,6 +246,12 @@ class Rig:
             b.trim(keep)
         del self.bus.frames[:-keep]
 
+    @property
+    def period_hz(self) -> float:
+        """The boards' control rate as their timer runs it: a period is a whole number of
+        T-states (28 571 T at 70 Hz, so not quite 70 Hz)."""
+        return self.clock_hz / self.budget_t
+
     def slice_grid(self) -> tuple[tuple[float, float], ...]:
         """The plant's slices in each period: (the fraction of the period at which each ends,
         as ``dac_latency`` gives them, its duration in s, as ``step`` integrates it). A twin

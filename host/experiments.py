@@ -93,21 +93,16 @@ def run(args: RunOptions) -> dict:
         # The twin sees what the boards see: encoder differences for rates, each axis's new
         # torque taking effect when the rig's plant took it up (the slice after the write), and
         # each command from the tick the axes held it (they accept commands between ticks).
-        # The period is the boards' timer's, a whole number of T-states (at 70 Hz 28 571 T,
-        # not 1/70 s): the twins run on it, or they drift from the rig by a fraction of a
-        # T-state a tick.
+        # They run on the boards' period (a whole number of T-states, Rig.period_hz) and
+        # integrate the plant on the rig's slices, or they drift from the rig.
         latency = rig.dac_latency(len(traj.t))
-        period_hz = rig.clock_hz / rig.budget_t
-        grid = rig.slice_grid()  # and integrate the plant on the rig's slices
-        twin = closedloop.run_float(sc, rate_hz=period_hz, duration_s=len(traj.t) / period_hz,
-                                    latency=latency, differenced_rates=True, commands=r.held,
-                                    tau0=traj.tau[0], grid=grid)
+        same = dict(rate_hz=rig.period_hz, duration_s=len(traj.t) / rig.period_hz,
+                    latency=latency, differenced_rates=True,
+                    commands=r.held, tau0=traj.tau[0], grid=rig.slice_grid())
+        twin = closedloop.run_float(sc, **same)
         dev = np.linalg.norm(np.array(traj.x) - np.array(twin.x), axis=1)
         # ... and the golden integer law on the same plant: the rig, to the bit
-        gold = closedloop.run_float(sc, rate_hz=period_hz, duration_s=len(traj.t) / period_hz,
-                                    latency=latency, differenced_rates=True, commands=r.held,
-                                    tau0=traj.tau[0], controller=GoldenLaw(int(args.rate)),
-                                    grid=grid)
+        gold = closedloop.run_float(sc, **same, controller=GoldenLaw(int(args.rate)))
         dev_golden = np.linalg.norm(np.array(traj.x) - np.array(gold.x), axis=1)
         boards = rig.boards.values()
         extra = {

@@ -363,10 +363,10 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     out["tick_end_t"] = end
     out["command_gap_t"] = budget - end
     out["command_step_t"] = CMD_STEP_T
-    out["command_deadline_t"] = step_deadline_t(budget)
+    out["command_deadline_t"] = step_deadline_t(budget, fw)
     out["command_step_fits"] = end < out["command_deadline_t"]
     # the shortest period (in the firmware's 16-T units) whose deadline the tick ends before
-    shortest = 16 * ((end + 16 * _step_16t()) // 16 + 1)
+    shortest = 16 * ((end + 16 * _guard_16t(fw)) // 16 + 1)
     out["highest_rate_hz_with_command_step"] = math.floor(clock_hz / shortest)
     out["faults"] = sorted({k for wl in WORKLOADS for a in w[wl] for k in a["faults"]})
     out["measured_on_safe_set"] = any(a.get("safe_measured") for wl in REPORTED for a in w[wl])
@@ -375,16 +375,21 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     return out
 
 
-def _step_16t() -> int:
-    """CMD_STEP_T in the 16-T units of PORT_TICK_TIME, rounded up (as axis.asm's guard)."""
-    return (CMD_STEP_T + 15) // 16
+def _guard_16t(fw: Build | None = None) -> int:
+    """The main loop's command-step guard in PORT_TICK_TIME's 16-T units: how long before the
+    next edge no step starts, axis.asm's TICK_16T - CMD_DEADLINE, read from the build (the
+    project's, for a ROM that defines neither)."""
+    sym = fw.image.symbols if fw is not None else {}
+    if "CMD_DEADLINE" not in sym or "TICK_16T" not in sym:
+        sym = cached("axis", DEFAULT_RATE_HZ).image.symbols
+    return sym["TICK_16T"] - sym["CMD_DEADLINE"]
 
 
-def step_deadline_t(budget_t: int) -> int:
+def step_deadline_t(budget_t: int, fw: Build | None = None) -> int:
     """The tick time (T-states after the edge) from which the main loop starts no command
-    step: axis.asm's CMD_DEADLINE, TICK_16T - ceil(CMD_STEP_T / 16), in T-states. The main
-    loop reads the time a few T-states after a tick's end (PORT_TICK_DONE)."""
-    return 16 * (budget_t // 16 - _step_16t())
+    step: axis.asm's CMD_DEADLINE for a period of ``budget_t``, in T-states. The main loop
+    reads the time a few T-states after a tick's end (PORT_TICK_DONE)."""
+    return 16 * (budget_t // 16 - _guard_16t(fw))
 
 
 def format_cycles(r: dict) -> str:

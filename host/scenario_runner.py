@@ -54,9 +54,7 @@ def run_rig(sc: Scenario, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | No
     sup = Supervisor(rig)
     duration = sc.duration_s if duration_s is None else duration_s
     ticks = round(duration * rate_hz)
-    # the scenario's clock is the boards' period, a whole number of T-states (28 571 T at
-    # 70 Hz, not 1/70 s), as the plant's and the twins' are
-    period_hz = rig.clock_hz / rig.budget_t
+    period_hz = rig.period_hz  # the scenario's clock is the boards', as the twins' is
     sense_every = max(1, round(rate_hz / sc.sense_rate_hz))
     traj = closedloop.Trajectory()
     held: list[ImpedanceCommand | None] = []

@@ -18,7 +18,7 @@ from . import dbc
 DEFAULT_RATE_HZ = 50
 """The control rate firmware is built for unless told otherwise: every workload of `impctl
 cycles` fits its period, a whole parameter set arriving inside a tick included (32 793 T of
-40 000). 70 Hz fits the worst tick with a command frame (26 601 T of 28 571) but not a whole
+40 000). 70 Hz fits the worst tick with a command frame (26 561 T of 28 571) but not a whole
 set, and leaves the command steps less of the period (docs/fixed-point.md)."""
 
 K_MAX = 1000.0

@@ -1,5 +1,5 @@
 """Command acceptance: which frames change an axis's parameter set (the golden model of the
-firmware's CAN receive path, ``isr_can_rx`` in axis.asm).
+firmware's CAN receive path, ``isr_can_rx`` in rx.asm, ``cmd_step`` in commands.asm).
 
 A parameter set travels as CMD records and a COMMIT, each 8 bytes: six payload bytes, an alive
 counter and a CRC-8 (SAE J1850 over the identifier's two bytes and the first seven data bytes).

@@ -219,17 +219,19 @@ def test_the_same_rom_gives_the_same_ticks_whether_its_rate_fits_or_not(at_25):
 
 def _variant(tmp_path, extra_nops: int):
     """The project's axis firmware with ``extra_nops`` NOPs at the end of every tick (after
-    the DAC write and the status frame): a user's own firmware, written beside the tests."""
+    the DAC write and the status frame): a user's own firmware, written beside the tests —
+    the map copied, and its own tick.asm beside it, which an INCLUDE finds before ours."""
     from impctl.firmware.build import FIRMWARE_DIR
 
-    src = (FIRMWARE_DIR / "axis.asm").read_text()
+    src = (FIRMWARE_DIR / "tick.asm").read_text()
     end = "        out (PORT_WDT), a\n        ret\n"
     assert src.count(end) == 1
     src = src.replace(end, f"        out (PORT_WDT), a\n        REPT {extra_nops}\n        nop\n"
                            "        ENDM\n        ret\n")
+    (tmp_path / "tick.asm").write_text(src)
     path = tmp_path / "mine.asm"
-    path.write_text(src)  # its INCLUDEs (law.asm, impctl.inc …) come from the include path
-    return path
+    path.write_text((FIRMWARE_DIR / "axis.asm").read_text())  # the other INCLUDEs (law.asm,
+    return path                                               # impctl.inc …): the include path
 
 
 def test_a_users_own_firmware_is_measured_to_the_t_state(tmp_path, capsys):

@@ -14,6 +14,7 @@ from impctl.protocol.bustiming import MIN_FRAME_BITS
 from impctl.protocol.dbc import AXES
 
 from .board import Board, BoardConfig
+from .bus import SUPERVISOR, BusModel
 
 
 def _u16(v: int) -> bytes:
@@ -201,7 +202,7 @@ def _per_axis(v: int | tuple[int, int, int]) -> tuple[int, int, int]:
 
 
 class BoardsOnBus:
-    """The three axis boards (nodes 1..3) of the rig on its own bus model (``rig.BusModel``),
+    """The three axis boards (nodes 1..3) of the rig on its own bus model (``bus.BusModel``),
     with a supervisor (node 0) that sends HEARTBEAT every period, as ``host.supervisor`` does in
     the rig, and whatever else :meth:`send` schedules. No plant: the encoders hold what
     :meth:`set_encoders` (or :meth:`tick`) put there; the parameters in use are written straight
@@ -230,11 +231,9 @@ class BoardsOnBus:
                  hb_offset_t: int | None = None, watchdog_resets: bool = False,
                  slice_t: int | None = None, boards: dict[int, Board] | None = None,
                  bus=None) -> None:
-        """``boards`` and ``bus`` (a ``rig.BusModel``): schedule these instead of building
+        """``boards`` and ``bus`` (a ``bus.BusModel``): schedule these instead of building
         new ones (the rig's exact mode); their frames then go through the hold queue."""
         from impctl.protocol import dbc
-
-        from .rig import SUPERVISOR, BusModel
 
         self.fw = fw
         self.sym = fw.image.symbols

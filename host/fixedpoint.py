@@ -236,7 +236,7 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
     """Busy T-states per tick of the three axis boards, run together on the rig's bus model,
     per workload, at the rate the ROM is built for (``cached("axis", rate_hz)``, or ``fw``).
 
-    The three boards run the same ROM on ``emulator.rig.BusModel`` (exact frame timing, each
+    The three boards run the same ROM on ``emulator.bus.BusModel`` (exact frame timing, each
     frame delivered at its end), as :class:`~impctl.emulator.harness.BoardsOnBus` runs them;
     every board holds the workload's parameter set in use, armed; the encoders start at the
     workload sample's joint counts and move 3 counts per tick. The supervisor (node 0) sends

@@ -1,8 +1,9 @@
-"""One axis board: a Z-80 with ROM and RAM, a control-rate timer, an encoder, a 12-bit DAC,
-node-ID jumpers, a watchdog, a CAN controller, and a tick-done port.
+"""One axis board: a Z-80 with ROM and RAM, a control-rate timer with a compare channel, an
+encoder, a 12-bit DAC, node-ID jumpers, a watchdog, a CAN controller, and a tick-done port.
 
 The board advances in T-states. Devices raise their events at exact T-state times; the CPU runs
-to the next event and is interrupted (IM 2, daisy-chain priority timer > CAN RX > CAN TX) at the
+to the next event and is interrupted (IM 2, daisy-chain priority timer > compare > CAN RX >
+CAN TX) at the
 first instruction boundary where it accepts. Per tick it records the busy T-states: from the
 start of the tick's work to the end of its write to ``PORT_TICK_DONE``, less any halted T-states
 in between. A tick's work starts at the acceptance of its timer interrupt or, when that request
@@ -110,6 +111,14 @@ class Board:
         self._stall_at: tuple[int, int] | None = None
         self._next_edge = self.config.budget_t
         self._tick_time_latch = 0
+        self._cmp_lo = 0
+        self._cmp_at: int | None = None
+        """The T-state of the compare channel's armed match (None: disarmed)."""
+        self._cmp_pending = False
+        self.cmp_overruns = 0
+        """Compare matches while the previous VEC_CMP request was still unserved."""
+        self.cmp_history: list[int] = []
+        """The T-state of every compare match (the fast loop's samples are due then)."""
         core_cls = CORES.get(self.config.core)
         if core_cls is None:
             raise ValueError(f"unknown core {self.config.core!r}: choose from {sorted(CORES)}")
@@ -164,6 +173,10 @@ class Board:
             self.dac = ((value & 0x0F) << 8) | self._dac_lo
             self.dac_writes += 1
             self.dac_history.append((self.core.io_time(), self.dac))
+        elif port == P["PORT_CMP_LO"]:
+            self._cmp_lo = value
+        elif port == P["PORT_CMP_HI"]:
+            self._arm_compare((value << 8 | self._cmp_lo) * 16)
         elif port == P["PORT_WDT"]:
             self.last_kick = self.core.io_time()
         elif port == P["PORT_TICK_DONE"]:
@@ -210,6 +223,19 @@ class Board:
             if self.on_transmit is not None:
                 self.on_transmit(msg, t)
 
+    def _arm_compare(self, at: int) -> None:
+        """The compare channel matches when the tick time next reaches ``at`` T-states after a
+        timer edge: in this period if that is still ahead, else in the next; never when it
+        lies past the period (the counter restarts at every edge first)."""
+        budget = self.config.budget_t
+        self.core.request_stop()  # the run's next event may now be this match
+        if at >= budget:
+            self._cmp_at = None
+            return
+        start = self._next_edge - budget
+        t = self.core.io_time()
+        self._cmp_at = start + at if start + at > t else start + budget + at
+
     # -- the bus side ----------------------------------------------------------------------
     def deliver(self, msg: can.Message, at_t: int | None = None) -> None:
         """A frame reaches this node's controller at T-state ``at_t`` (default: now)."""
@@ -239,6 +265,12 @@ class Board:
         while t >= self._next_edge:
             self._timer_edge(self._next_edge)
             self._next_edge += self.config.budget_t
+        if self._cmp_at is not None and t >= self._cmp_at:
+            if self._cmp_pending:
+                self.cmp_overruns += 1
+            self.cmp_history.append(self._cmp_at)
+            self._cmp_pending = True
+            self._cmp_at = None
 
     def _timer_edge(self, edge: int) -> None:
         if self._open is not None or self._timer_pending:
@@ -277,6 +309,8 @@ class Board:
         self.core.reset()
         self.can.reset()
         self._timer_pending = False
+        self._cmp_at = None
+        self._cmp_pending = False
         self._open = None
         self._queued = None
         self._done = False
@@ -284,6 +318,8 @@ class Board:
     def _pending_vector(self) -> int | None:
         if self._timer_pending:
             return hw.VECTORS["VEC_TIMER"]
+        if self._cmp_pending:
+            return hw.VECTORS["VEC_CMP"]
         if self.can.rx_irq():
             return hw.VECTORS["VEC_CAN_RX"]
         if self.can.tx_done_pending:
@@ -314,6 +350,8 @@ class Board:
                 # running tick is done (its busy time counts from then).
                 self._queued = rec
             # a further request while one is queued merges into it (an overrun, counted)
+        elif vec == hw.VECTORS["VEC_CMP"]:
+            self._cmp_pending = False
         elif vec == hw.VECTORS["VEC_CAN_TX"]:
             self.can.tx_done_pending = False
         return True
@@ -337,6 +375,8 @@ class Board:
                 nxt = min(nxt, self._arrivals[0][0])
             if self._tx_irq_armed:
                 nxt = min(nxt, self.can.tx_busy_until)
+            if self._cmp_at is not None:
+                nxt = min(nxt, self._cmp_at)
             if self._pending_vector() is None:
                 core.run_until(nxt)
             elif self.config.reference_stepping:
@@ -360,7 +400,7 @@ class Board:
     def trim(self, keep: int) -> None:
         """Forget all but the last ``keep`` entries of every history this board keeps (DAC
         writes, frames sent, tick records, faults): a board that runs for days."""
-        for history in (self.dac_history, self.sent, self.ticks, self.faults):
+        for history in (self.dac_history, self.sent, self.ticks, self.faults, self.cmp_history):
             del history[:-keep]
 
     def run_ticks(self, n: int) -> None:

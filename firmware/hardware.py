@@ -32,6 +32,9 @@ PORT_TABLE: tuple[tuple[str, int, str], ...] = (
     ("PORT_TICK_DONE", 0x06, "write: this tick's work is done (any value)"),
     ("PORT_TICK_TIME_LO", 0x07, "read: latch T-states since the last timer edge / 16, low byte"),
     ("PORT_TICK_TIME_HI", 0x08, "read: high byte of the latched tick time"),
+    ("PORT_CMP_LO", 0x09, "write: low byte of the compare channel's tick time (16 T units)"),
+    ("PORT_CMP_HI", 0x0A, "write: high byte; arms the compare (one VEC_CMP when the tick time "
+     "next equals it)"),
     ("PORT_CAN_STATUS", 0x10, "read: CAN_ST_* bits"),
     ("PORT_CAN_CMD", 0x11, "write: CAN_CMD_* bits"),
     ("PORT_CAN_IE", 0x12, "write: CAN_IE_* bits"),
@@ -74,8 +77,11 @@ must fit while the receive handler checks each frame (about 1 300 T)."""
 
 VECTOR_PAGE = (ROM_START + ROM_SIZE) // 256 - 1
 """I register value: the vector table lives in the last page of ROM (0x7F00)."""
-VECTORS = {"VEC_TIMER": 0x00, "VEC_CAN_RX": 0x02, "VEC_CAN_TX": 0x04}
-"""Vector bytes the devices put on the bus in the IM 2 acknowledge (priority: this order)."""
+VECTORS = {"VEC_TIMER": 0x00, "VEC_CMP": 0x06, "VEC_CAN_RX": 0x02, "VEC_CAN_TX": 0x04}
+"""Vector bytes the devices put on the bus in the IM 2 acknowledge (priority: this order). The
+compare channel (VEC_CMP) came after the first three, so its byte is the next free one; it
+ranks second, before the CAN controller: the fast loop it drives must not wait behind a
+frame's handler."""
 
 
 def constants() -> dict[str, int]:
@@ -102,6 +108,12 @@ TIMING = (
     ("timer", "an interrupt (VEC_TIMER) every period of the rate the firmware is built for "
               "(CLOCK_HZ / rate T-states); a request while the previous one is unserved or a "
               "tick still runs is an overrun"),
+    ("compare", "the second timer channel: one VEC_CMP when the tick time (the counter "
+                "PORT_TICK_TIME reads, 16 T units, restarting at every timer edge) next equals "
+                "the value armed by the PORT_CMP_HI write (in this period if it is still ahead, "
+                "else in the next; never for a value past the period). A match while the "
+                "previous VEC_CMP request is unserved is a compare overrun (counted, the two "
+                "merge); reset disarms it"),
     ("tick", "busy from the acceptance of the timer interrupt to the write of PORT_TICK_DONE, "
              "halted T-states excluded (what `impctl cycles` reports)"),
     ("watchdog", "a fault and a reset when PORT_WDT is not written for BoardConfig."

@@ -294,3 +294,98 @@ def test_a_transmit_done_interrupt_comes_when_the_frame_ends_on_the_wire(tmp_pat
     (sent_t, _), = board.sent
     assert board.can.tx_busy_until < board.last_kick < board.can.tx_busy_until + 60
     assert sent_t < board.can.tx_busy_until
+
+
+# The compare channel: an ISR that re-arms it from a table of tick times (16 T units), as a
+# fast loop does, and counts its matches in RAM.
+COMPARE = """
+  org 0
+  di
+  ld sp, STACK_TOP
+  ld a, VECTOR_PAGE
+  ld i, a
+  im 2
+  xor a
+  ld (RAM_START), a
+  ld a, 100 & 0FFh
+  out (PORT_CMP_LO), a
+  ld a, 100 >> 8
+  out (PORT_CMP_HI), a
+loop:
+  ei
+  halt
+  jr loop
+tick:
+  out (PORT_WDT), a
+  out (PORT_TICK_DONE), a
+  ei
+  reti
+cmp:
+  push af
+  push hl
+  ld a, (RAM_START)
+  inc a
+  cp 3
+  jr c, cmp_k
+  xor a
+cmp_k:
+  ld (RAM_START), a
+  add a, a
+  ld l, a
+  ld h, at >> 8
+  ld a, (hl)
+  out (PORT_CMP_LO), a
+  inc l
+  ld a, (hl)
+  out (PORT_CMP_HI), a
+  pop hl
+  pop af
+  ei
+  reti
+  org 0200h
+at:
+  dw 100, 300, 500
+  org VECTOR_PAGE * 256 + VEC_TIMER
+  dw tick
+  org VECTOR_PAGE * 256 + VEC_CMP
+  dw cmp
+"""
+
+
+@pytest.mark.parametrize("core", CORES)
+def test_the_compare_channel_matches_at_the_tick_time_it_was_armed_for(assemble, core):
+    """Armed for 100, 300, 500 (×16 T) after each edge, each from the match before; 100 is
+    armed at 500, behind: it matches in the next period. A time past the period never."""
+    board = Board(assemble(COMPARE), BoardConfig(core=core, rate_hz=200))
+    budget = board.config.budget_t
+    board.run_ticks(6)
+    assert board.cmp_history == [k * budget + 16 * at for k in range(6)
+                                 for at in (100, 300, 500)]
+    assert board.cmp_overruns == 0 and board.faults == []
+    never = COMPARE.replace("dw 100, 300, 500", "dw 100, 300, 9999")
+    board = Board(assemble(never), BoardConfig(core=core, rate_hz=200))
+    board.run_ticks(3)
+    assert board.cmp_history == [1600, 4800]
+
+
+@pytest.mark.parametrize("core", CORES)
+def test_a_compare_match_while_the_last_is_unserved_is_an_overrun(assemble, core):
+    """The CPU holds interrupts off across two matches: the second merges into the first,
+    counted as a compare overrun."""
+    held = COMPARE.replace("loop:\n  ei\n  halt\n  jr loop\n",
+                           "  ld a, 10\n  out (PORT_CMP_LO), a\n  xor a\n  out (PORT_CMP_HI), a\n"
+                           "  ld b, 0\nspin: djnz spin\n  ld a, 250\n  out (PORT_CMP_LO), a\n"
+                           "  xor a\n  out (PORT_CMP_HI), a\nspin2: djnz spin2\n"
+                           "loop:\n  ei\n  halt\n  jr loop\n")
+    board = Board(assemble(held), BoardConfig(core=core, rate_hz=200))
+    board.run_until(board.config.budget_t * 3 // 4)
+    assert board.cmp_history[:2] == [160, 4000]  # both while interrupts were off
+    assert board.cmp_overruns == 1
+    assert board.read_ram(0x8000) == b"\x01"  # one VEC_CMP served for the two
+
+
+def test_vec_cmp_ranks_after_the_timer_and_before_the_can_controller():
+    from impctl.firmware import hardware as hw
+
+    assert list(hw.VECTORS) == ["VEC_TIMER", "VEC_CMP", "VEC_CAN_RX", "VEC_CAN_TX"]
+    assert len(set(hw.VECTORS.values())) == 4

@@ -28,10 +28,10 @@ from dataclasses import dataclass, field
 
 from crccheck.crc import Crc8SaeJ1850
 from impctl.protocol.codec import ALIVE_MOD, B_LSB, ELIM_LSB, F_LSB, K_LSB, crc8
+from impctl.protocol.limits import DEFAULT_RATE_HZ
+from impctl.protocol.paramset import FLAG_GRAVITY, FLAG_OBS0, FLAG_OBS1, PARAM_RECORDS, s16
 
 from . import domain
-from .build import DEFAULT_RATE_HZ
-from .golden import FLAG_GRAVITY, FLAG_OBS0, FLAG_OBS1, PARAM_RECORDS, s16
 from .safety import FLAG_ARM
 
 N_RECORDS = len(PARAM_RECORDS)

@@ -19,7 +19,7 @@ none of the conditions holds, leaves the safe state. AXIS_STATUS reports the rea
 
 from __future__ import annotations
 
-from .golden import FLAG_GRAVITY, ParamSet
+from impctl.protocol.paramset import FLAG_GRAVITY, ParamSet
 
 FLAG_ARM = 8
 """Parameter-set flag: adopt this set as a re-arm (leave the safe state)."""

@@ -12,6 +12,8 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
+from .recorder import stop_on_signals
+
 Progress = Callable[[int, int], None]
 
 
@@ -41,11 +43,16 @@ def run(fn: Callable[[Any], Any], items: Sequence[Any], workers: int | None = No
     """``[fn(item) for item in items]``, on ``workers`` local processes (default: every core;
     1 runs them here, in order) or, with ``scheduler`` (``tcp://host:8786``, or the address of
     any running Dask scheduler), on that cluster. ``fn`` and the items must pickle (a
-    module-level function and plain data). Ctrl-C raises :class:`Interrupted` with the
-    results of the leading items that finished."""
-    if scheduler:
-        return _on_dask(fn, items, scheduler, progress)
-    n = workers or default_workers()
+    module-level function and plain data). Ctrl-C or SIGTERM raises :class:`Interrupted`
+    with the results of the leading items that finished."""
+    with stop_on_signals(interrupt=True):  # SIGTERM as Ctrl-C (the local workers inherit it)
+        if scheduler:
+            return _on_dask(fn, items, scheduler, progress)
+        return _local(fn, items, workers or default_workers(), progress)
+
+
+def _local(fn: Callable[[Any], Any], items: Sequence[Any], n: int,
+           progress: Progress | None) -> list[Any]:
     out: list[Any] = []
     if n == 1 or len(items) <= 1:
         try:
@@ -63,7 +70,10 @@ def run(fn: Callable[[Any], Any], items: Sequence[Any], workers: int | None = No
             if progress is not None:
                 progress(i + 1, len(items))
     except KeyboardInterrupt:
+        running = list((pool._processes or {}).values())  # shutdown forgets them
         pool.shutdown(wait=False, cancel_futures=True)
+        for worker in running:  # stop their items too: a SIGTERM may have reached only us
+            worker.terminate()
         raise Interrupted(out) from None
     pool.shutdown()
     return out

@@ -394,6 +394,7 @@ def cmd_monitor(args: argparse.Namespace) -> int:
 
     from . import live
     from .buses import receive
+    from .recorder import stop_on_signals
 
     bus = _bus(args)
     mon = live.Monitor()
@@ -401,20 +402,19 @@ def cmd_monitor(args: argparse.Namespace) -> int:
     t_end = None if args.duration is None else time.monotonic() + args.duration
     last_print = 0.0
     try:
-        while t_end is None or time.monotonic() < t_end:
-            msg = receive(bus, 0.05, mon.dropped)
-            if msg is not None:
-                mon.feed(msg)
-            now = time.monotonic()
-            if now - last_print >= 0.2 and mon.frames:
-                if args.jsonl:  # one JSON object per update, for other tools
-                    print(json.dumps(mon.as_dict()), flush=True)
-                elif not args.json:  # one line, redrawn on a terminal, appended elsewhere
-                    print("\r" + mon.line() if tty else mon.line(), end="" if tty else "\n",
-                          flush=True)
-                last_print = now
-    except KeyboardInterrupt:
-        pass
+        with stop_on_signals() as stop:  # Ctrl-C or SIGTERM ends it, as it ends impctl rig
+            while stop["signal"] is None and (t_end is None or time.monotonic() < t_end):
+                msg = receive(bus, 0.05, mon.dropped)
+                if msg is not None:
+                    mon.feed(msg)
+                now = time.monotonic()
+                if now - last_print >= 0.2 and mon.frames:
+                    if args.jsonl:  # one JSON object per update, for other tools
+                        print(json.dumps(mon.as_dict()), flush=True)
+                    elif not args.json:  # one line, redrawn on a terminal, appended elsewhere
+                        print("\r" + mon.line() if tty else mon.line(),
+                              end="" if tty else "\n", flush=True)
+                    last_print = now
     finally:
         bus.shutdown()
     if args.json:

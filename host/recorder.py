@@ -56,13 +56,17 @@ class Recorder:
 
 
 @contextmanager
-def stop_on_signals():
+def stop_on_signals(interrupt: bool = False):
     """A dict whose "signal" entry names SIGINT/SIGTERM once one arrived (main thread only;
-    elsewhere nothing is installed and the entry stays None)."""
+    elsewhere nothing is installed and the entry stays None). ``interrupt``: each also raises
+    KeyboardInterrupt there, so that SIGTERM stops work that cannot poll the entry (a campaign
+    waiting on its items) as Ctrl-C does."""
     state: dict[str, str | None] = {"signal": None}
 
     def on_signal(signum, _frame):
         state["signal"] = signal.Signals(signum).name
+        if interrupt:
+            raise KeyboardInterrupt(state["signal"])
 
     old = {}
     if threading.current_thread() is threading.main_thread():

@@ -1,5 +1,5 @@
 """An interrupted run (SIGINT, SIGTERM) leaves its trajectory and bus log complete up to the
-interruption and readable."""
+interruption and readable; SIGTERM ends the monitor and the campaigns as Ctrl-C does."""
 
 import csv
 import json
@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import can
 import pytest
@@ -41,6 +42,53 @@ def test_interrupted_run_leaves_complete_readable_logs(tmp_path, sig):
         db.decode_message(m.arbitration_id, bytes(m.data))
     assert frames[-1].timestamp <= report["duration_s"] + 0.1
     assert json.loads((out / "report.json").read_text())["interrupted"] == sig.name
+
+
+IMPCTL = [sys.executable, "-m", "impctl.host.cli"]
+
+
+def _terminate_once_it_catches_sigterm(proc: subprocess.Popen, settle_s: float = 0.0,
+                                       timeout_s: float = 30.0) -> tuple[str, str]:
+    """SIGTERM to ``proc`` once it has a handler for it (Linux: SigCgt in /proc; elsewhere, or
+    after ``timeout_s``, anyway) and ``settle_s`` later; its stdout and stderr."""
+    status = Path(f"/proc/{proc.pid}/status")
+    t_end = time.monotonic() + timeout_s
+    while status.exists() and time.monotonic() < t_end and proc.poll() is None:
+        caught = next(line for line in status.read_text().splitlines()
+                      if line.startswith("SigCgt:"))
+        if int(caught.split()[1], 16) >> (signal.SIGTERM - 1) & 1:
+            break
+        time.sleep(0.02)
+    time.sleep(settle_s)
+    proc.send_signal(signal.SIGTERM)
+    return proc.communicate(timeout=60)
+
+
+def test_sigterm_ends_the_monitor_with_its_summary():
+    proc = subprocess.Popen([*IMPCTL, "monitor", "--interface", "virtual", "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    stdout, stderr = _terminate_once_it_catches_sigterm(proc)
+    assert proc.returncode == 0, stderr
+    summary = json.loads(stdout)
+    assert summary["frames"] == 0 and set(summary["axes"]) == {"1", "2", "3"}  # none heard
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_sigterm_ends_a_campaign_with_its_partial_report(tmp_path, workers):
+    """As Ctrl-C: the report over the runs that finished, its files written (the float
+    engine's runs take milliseconds; all 5 000 would take minutes)."""
+    out = tmp_path / "sweep"
+    proc = subprocess.Popen([*IMPCTL, "sweep", "free", "--engine", "float", "--seeds", "0-4999",
+                             "--duration", "0.2", "--workers", str(workers), "--out", str(out),
+                             "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    stdout, stderr = _terminate_once_it_catches_sigterm(proc, settle_s=0.5)
+    assert proc.returncode == 0, stderr
+    r = json.loads(stdout)
+    assert r["interrupted"] and 0 < len(r["rows"]) < 5000
+    assert [row["seed"] for row in r["rows"]] == list(range(len(r["rows"])))
+    rows = [json.loads(line) for line in (out / "rows.jsonl").read_text().splitlines()]
+    assert rows == r["rows"]
 
 
 @pytest.mark.parametrize("core_name", ["z80", "z80-python"])

@@ -139,57 +139,85 @@ class Waves:
                     level = bit
         return out
 
-    def write_vcd(self, path: Path) -> Path:
-        """Everything recorded, clipped to the window, as a VCD file at ``path``."""
+    def signals(self) -> list[tuple[str, str, int | str, int | str, list]]:
+        """Every signal recorded: (scope, name, width in bits or ``"string"``, its value at
+        power-on, its changes as (seconds from power-on, value)), in the files' order."""
+        per_t = Fraction(1, self.clock_hz)
+        spans = []
+        for f in sorted(self.frames, key=lambda f: f.start_t):
+            spans += [(f.start_t * per_t, frame_label(f.msg)), (f.end_t * per_t, IDLE)]
+        sent = sorted(f.queued_t for f in self.frames if f.sender == 0)
+        out: list[tuple[str, str, int | str, int | str, list]] = [
+            ("bus", "can_rx", 1, RECESSIVE, self.line_changes()),
+            ("bus", "frame", "string", IDLE, spans),
+            ("supervisor", "send", 1, 0,
+             [(t * per_t + d, v) for t in sent for d, v in ((0, 1), (per_t, 0))]),
+            ("plant", "sample", 1, 0,
+             [(t * per_t + d, v) for t in self.samples for d, v in ((0, 1), (per_t, 0))])]
+        for node, probe in sorted(self.probes.items()):
+            for name, kind in SIGNALS.items():
+                out.append((f"axis{node}", name, kind, IDLE if kind == "string" else 0,
+                            [(t * per_t, v) for t, v in probe.changes[name]]))
+        return out
+
+    def write_vcd(self, path: Path) -> tuple[Path, Path]:
+        """Everything recorded, clipped to the window, as two VCD files: at ``path`` the
+        one-bit signals (the CAN line, the strobes, each board's busy, interrupt and safe
+        lines) as a logic analyser's software reads them — one scope named ``libsigrok``, as
+        libsigrok's own VCD output writes, each name ``scope.signal`` and unique, no strings
+        and no vectors (sigrok 0.5 stops at a vector and warns at each string) — and at
+        :func:`full_path` every signal by its scope, the frames' DBC names, the DAC values and
+        the routines too (GTKWave). Returns both paths."""
         mag, unit, step = timescale(self.clock_hz, self.bitrate)
         per_t = Fraction(1, self.clock_hz) / step
         t_end = self.t_to if self.t_to is not None else max(
             [self._now(), *(f.end_t for f in self.frames)])
-        lo, hi = self.t_from * per_t, t_end * per_t
+        comment = (f"impctl rig: {self.clock_hz} Hz CPUs (1 T-state = {per_t} steps of "
+                   f"{mag} {unit}), CAN at {self.bitrate} bit/s; window T {self.t_from}.."
+                   f"{t_end}")
+        signals = [(scope, name, kind, init, [(at / step, v) for at, v in changes])
+                   for scope, name, kind, init, changes in self.signals()]
+        window = (self.t_from * per_t, t_end * per_t)
+        full = full_path(path)
+        _write_vcd(full, signals, window, f"{mag} {unit}", comment)
+        _write_vcd(path, [(LOGIC_SCOPE, f"{scope}.{name}", kind, init, changes)
+                          for scope, name, kind, init, changes in signals if kind == 1],
+                   window, f"{mag} {unit}", comment + f"; the one-bit signals of {full.name}")
+        return path, full
 
-        events: list[tuple[int, int, object, int | str]] = []  # (step, order, var, value)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("w") as fh:
-            comment = (f"impctl rig: {self.clock_hz} Hz CPUs (1 T-state = {per_t} steps of "
-                       f"{mag} {unit}), CAN at {self.bitrate} bit/s; window T {self.t_from}.."
-                       f"{t_end}")
-            with VCDWriter(fh, timescale=f"{mag} {unit}", comment=comment,
-                           init_timestamp=int(lo), date="") as w:
-                def add(var, changes: list[tuple[Fraction | int, int | str]], init) -> None:
-                    """Clip ``changes`` (in steps) to the window: the last one before it is
-                    the value at its start."""
-                    start = init
-                    for at, value in changes:
-                        if at <= lo:
-                            start = value
-                        elif at <= hi:
-                            events.append((math.ceil(at), len(events), var, value))
-                    events.append((int(lo), -1 - len(events), var, start))
 
-                can_rx = w.register_var("bus", "can_rx", "wire", size=1, init=RECESSIVE)
-                label = w.register_var("bus", "frame", "string", init=IDLE)
-                add(can_rx, [(t / step, v) for t, v in self.line_changes()], RECESSIVE)
-                spans = []
-                for f in sorted(self.frames, key=lambda f: f.start_t):
-                    spans += [(f.start_t * per_t, frame_label(f.msg)), (f.end_t * per_t, IDLE)]
-                add(label, spans, IDLE)
-                send = w.register_var("supervisor", "send", "wire", size=1, init=0)
-                sent = sorted(f.queued_t for f in self.frames if f.sender == 0)
-                add(send, [(t * per_t + d, v) for t in sent for d, v in ((0, 1), (per_t, 0))],
-                    0)
-                sample = w.register_var("plant", "sample", "wire", size=1, init=0)
-                add(sample, [(t * per_t + d, v) for t in self.samples
-                             for d, v in ((0, 1), (per_t, 0))], 0)
-                for node, probe in sorted(self.probes.items()):
-                    for name, kind in SIGNALS.items():
-                        if kind == "string":
-                            var = w.register_var(f"axis{node}", name, "string", init=IDLE)
-                            init: int | str = IDLE
-                        else:
-                            var = w.register_var(f"axis{node}", name, "wire", size=kind,
-                                                 init=0)
-                            init = 0
-                        add(var, [(t * per_t, v) for t, v in probe.changes[name]], init)
-                for at, _, var, value in sorted(events, key=lambda e: (e[0], e[1])):
-                    w.change(var, max(at, int(lo)), value)
-        return path
+LOGIC_SCOPE = "libsigrok"
+"""The one scope of the logic file: libsigrok's VCD output writes its channels in a scope of
+its package's name, which its VCD input leaves out of the channel names (sigrok 0.5 names a
+channel by its reference alone, with any scope)."""
+
+
+def full_path(path: Path) -> Path:
+    """Where :meth:`Waves.write_vcd` puts every signal beside the logic file at ``path``:
+    ``FILE.vcd`` → ``FILE.full.vcd``."""
+    return path.with_name(f"{path.stem}.full{path.suffix}")
+
+
+def _write_vcd(path: Path, signals: list[tuple[str, str, int | str, int | str, list]],
+               window: tuple[Fraction, Fraction], timescale: str, comment: str) -> None:
+    """``signals`` (as :meth:`Waves.signals`, their changes in steps) clipped to ``window``
+    (first and last step): the last change before it is the value at its start."""
+    lo, hi = window
+    events: list[tuple[int, int, object, int | str]] = []  # (step, order, var, value)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w") as fh, VCDWriter(fh, timescale=timescale, comment=comment,
+                                         init_timestamp=int(lo), date="") as w:
+        for scope, name, kind, init, changes in signals:
+            if kind == "string":
+                var = w.register_var(scope, name, "string", init=init)
+            else:
+                var = w.register_var(scope, name, "wire", size=kind, init=init)
+            start = init
+            for at, value in changes:
+                if at <= lo:
+                    start = value
+                elif at <= hi:
+                    events.append((math.ceil(at), len(events), var, value))
+            events.append((int(lo), -1 - len(events), var, start))
+        for at, _, var, value in sorted(events, key=lambda e: (e[0], e[1])):
+            w.change(var, max(at, int(lo)), value)

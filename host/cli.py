@@ -568,7 +568,7 @@ def build_parser() -> argparse.ArgumentParser:
     cy.add_argument("--vcd", default=None, metavar="FILE.vcd",
                     help="waveforms of the measured ticks: worst in FILE.vcd, the other "
                          "workloads beside it (FILE-command.vcd, FILE-typical.vcd, "
-                         "FILE-idle.vcd)")
+                         "FILE-idle.vcd), each with its .full.vcd (every signal)")
     cy.set_defaults(func=cmd_cycles)
 
     zw = sub.add_parser("zwidth", help="which (K, b) the rig holds at each rate: the Z-width")
@@ -736,8 +736,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder for trajectory.csv, bus.log, cycles.json, report.json, plots "
                         "and timeline.png")
     r.add_argument("--vcd", default=None, metavar="FILE.vcd",
-                   help="waveforms of the rig: the CAN line bit by bit, each board's CPU, "
-                        "interrupts, DAC and watchdog, the routine it is in")
+                   help="waveforms of the rig: FILE.vcd the one-bit lines (the CAN line bit "
+                        "by bit, each board's CPU, interrupts and watchdog; sigrok reads it), "
+                        "FILE.full.vcd every signal, the DAC and the routine too")
     r.add_argument("--vcd-from", type=within(float, "--vcd-from", 0, 600), default=0.0,
                    metavar="S", help="start of the waveform window, s from power-on")
     r.add_argument("--vcd-to", type=positive(float, "--vcd-to", 0, 600), default=None,

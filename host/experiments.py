@@ -87,7 +87,8 @@ def run(args: RunOptions) -> dict:
         if waves is not None:
             waves.stop()
             if vcd:
-                extra["vcd"] = str(waves.write_vcd(Path(vcd)))
+                logic, full = waves.write_vcd(Path(vcd))  # the one-bit signals; all of them
+                extra["vcd"], extra["vcd_full"] = str(logic), str(full)
         interrupted = sig["signal"]
         traj, rig = r.traj, r.rig
         # The twin sees what the boards see: encoder differences for rates, each axis's new
@@ -284,7 +285,7 @@ def write_outputs(out: Path, sc, traj: closedloop.Trajectory, rig, report: dict,
     if sc.invader is not None:
         files.append(figures.figure3_plot(traj, sc, out / "figure3.png"))
     if report.get("vcd"):
-        files.append(Path(report["vcd"]))
+        files += [Path(report["vcd"]), Path(report["vcd_full"])]
     files.append(out / "report.json")
     names = [str(f) for f in files]
     (out / "report.json").write_text(json.dumps({**report, "files": names}, indent=2) + "\n")
@@ -357,6 +358,6 @@ def format_report(r: dict) -> str:
         lines.append(f"  relative error     {r['force_error'] * 100:9.2f} %")
     if r.get("interrupted"):
         lines.append(f"  interrupted by {r['interrupted']} after {r['duration_s']:.2f} s")
-    for f in r.get("files", []) or ([r["vcd"]] if r.get("vcd") else []):
+    for f in r.get("files", []) or ([r["vcd"], r["vcd_full"]] if r.get("vcd") else []):
         lines.append(f"  wrote {f}")
     return "\n".join(lines)

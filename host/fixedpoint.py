@@ -498,7 +498,8 @@ def write_recorded(recorded: dict, report: dict, timeline: str | None = None,
                    vcd: str | None = None) -> list[str]:
     """What ``cycles(recorded=…)`` kept: the timeline of the worst tick and of the worst tick
     with a command arriving (one picture), and each workload's measured ticks as VCD (worst
-    at ``vcd``, the others beside it as ``<stem>-command.vcd``, ``-typical``, ``-idle``)."""
+    at ``vcd``, the others beside it as ``<stem>-command.vcd``, ``-typical``, ``-idle``; each
+    with its ``.full.vcd`` beside it: ``Waves.write_vcd``)."""
     from pathlib import Path
 
     from . import timeline as tl
@@ -520,5 +521,5 @@ def write_recorded(recorded: dict, report: dict, timeline: str | None = None,
             if wl in recorded:
                 tag = wl.removeprefix("worst").removeprefix("+")
                 target = path.with_name(f"{path.stem}-{tag}{path.suffix}") if tag else path
-                files.append(str(recorded[wl][0].write_vcd(target)))
+                files += [str(f) for f in recorded[wl][0].write_vcd(target)]
     return files

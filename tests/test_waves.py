@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 from impctl.emulator.probe import SIGNALS
-from impctl.emulator.waves import Waves
+from impctl.emulator.waves import LOGIC_SCOPE, Waves
 from impctl.firmware import hardware as hw
 from impctl.firmware.build import DEFAULT_RATE_HZ
 from impctl.firmware.timing import tstates
@@ -39,6 +39,8 @@ class Dump:
 
 
 def read_vcd(path: Path) -> Dump:
+    """Each signal by ``scope.name``; the logic file's one scope is left out of the names, as
+    sigrok leaves it out (its names are already ``scope.name``)."""
     unit = {"s": 0, "ms": -3, "us": -6, "ns": -9, "ps": -12, "fs": -15}
     scopes: list[str] = []
     names: dict[str, str] = {}
@@ -55,7 +57,8 @@ def read_vcd(path: Path) -> Dump:
             elif tok.kind is TokenKind.UPSCOPE:
                 scopes.pop()
             elif tok.kind is TokenKind.VAR:
-                names[".".join([*scopes, tok.var.reference])] = tok.var.id_code
+                names[".".join([*(s for s in scopes if s != LOGIC_SCOPE),
+                                tok.var.reference])] = tok.var.id_code
                 changes.setdefault(tok.var.id_code, [])
             elif tok.kind is TokenKind.CHANGE_TIME:
                 now = tok.time_change
@@ -170,6 +173,8 @@ def decode_can(edges: list[tuple[Fraction, int]], bit_s: Fraction) -> list[Decod
 
 # -- the tests -------------------------------------------------------------------------------
 def _run(name: str, duration_s: float, tmp: Path, boards: bool, t_to_s: float | None = None):
+    """The scenario's run, the dump of the VCD file with every signal, and the paths of the
+    two files (the one-bit signals, every signal)."""
     box: dict[str, Waves] = {}
     t_to = None if t_to_s is None else round(t_to_s * CLOCK_HZ)
     run = run_rig(scenarios.SCENARIOS[name](), duration_s=duration_s,
@@ -177,8 +182,8 @@ def _run(name: str, duration_s: float, tmp: Path, boards: bool, t_to_s: float | 
     w = box["w"]
     if t_to is None:
         w.stop()
-    path = w.write_vcd(tmp / f"{name}.vcd")
-    return run, read_vcd(path), path
+    paths = w.write_vcd(tmp / f"{name}.vcd")
+    return run, read_vcd(paths[1]), paths
 
 
 @pytest.mark.parametrize("name", sorted(scenarios.SCENARIOS))
@@ -213,7 +218,7 @@ def test_can_line_decodes_under_faults(kind: str, tmp_path: Path) -> None:
                   fault=faults.FAULTS[kind](DEFAULT_RATE_HZ, 0),
                   on_rig=lambda rig: box.setdefault("w", Waves(rig, t_from, boards=False)))
     box["w"].stop()
-    dump = read_vcd(box["w"].write_vcd(tmp_path / f"{kind}.vcd"))
+    dump = read_vcd(box["w"].write_vcd(tmp_path / f"{kind}.vcd")[0])
     edges = [(t * dump.step_s, int(v)) for t, v in dump.signal("bus.can_rx")]
     got = decode_can(edges, Fraction(1, BITRATE))
     want = sorted((e for e in run.rig.bus.frames if e[0] - 300 >= t_from), key=lambda e: e[0])
@@ -229,7 +234,7 @@ def test_probes_follow_the_boards(tmp_path: Path) -> None:
     are in the file at the T-states the board recorded, its busy line goes low, and the
     routine signal names the law, the waits, the handlers and the halt."""
     t_to = round(0.3 * CLOCK_HZ)
-    run, dump, path = _run("figure3", 0.4, tmp_path, boards=True, t_to_s=0.3)
+    run, dump, (_, path) = _run("figure3", 0.4, tmp_path, boards=True, t_to_s=0.3)
     moved = 0
     per_t = Fraction(1, CLOCK_HZ) / dump.step_s
     for node, board in run.rig.boards.items():
@@ -285,16 +290,59 @@ def test_busy_line_matches_the_tick_records(tmp_path: Path) -> None:
     assert checked >= 4
 
 
+def _readme_vcd(tmp: Path):
+    """What the README's example ``impctl run figure3 --out out/ --vcd out/figure3.vcd
+    --vcd-to 0.1`` writes (boards included), the run, and the frames that ended in the
+    window."""
+    run, dump, paths = _run("figure3", 0.12, tmp, boards=True, t_to_s=0.1)
+    want = [m for end, _, m in sorted(run.rig.bus.frames, key=lambda e: e[0])
+            if end <= round(0.1 * CLOCK_HZ)]
+    return dump, paths, want
+
+
+def test_the_logic_file_is_what_sigrok_reads(tmp_path: Path) -> None:
+    """The README's VCD holds what sigrok's VCD input reads, and only that: one-bit wires in
+    the one scope libsigrok's own VCD files have, each named ``scope.signal`` and unique
+    (sigrok 0.5 names a channel by its reference alone: the boards' lines would share their
+    names), no strings and no vectors in the header or the changes (sigrok 0.5 stops at the
+    first vector change and warns at each string's). Its CAN line decodes to every frame of
+    the window and each line is the one in the file with every signal."""
+    full, (logic, _), want = _readme_vcd(tmp_path)
+    scopes, refs, kinds = [], [], set()
+    with logic.open("rb") as fh:
+        for tok in tokenize(fh):
+            if tok.kind is TokenKind.SCOPE:
+                scopes.append(tok.scope.ident)
+            elif tok.kind is TokenKind.VAR:
+                refs.append(tok.var.reference)
+                assert (tok.var.type_.value, tok.var.size) == ("wire", 1), tok.var
+            elif tok.kind.name.startswith("CHANGE_") and tok.kind is not TokenKind.CHANGE_TIME:
+                kinds.add(tok.kind)
+    assert scopes == [LOGIC_SCOPE] and kinds == {TokenKind.CHANGE_SCALAR}
+    one_bit = [f"{n}.{s}" for n in ("axis1", "axis2", "axis3")
+               for s, width in SIGNALS.items() if width == 1]
+    assert refs == ["bus.can_rx", "supervisor.send", "plant.sample", *one_bit]
+    dump = read_vcd(logic)
+    for name in refs:
+        assert dump.signal(name) == full.signal(name), name
+    edges = [(t * dump.step_s, int(v)) for t, v in dump.signal("bus.can_rx")]
+    got = decode_can(edges, Fraction(1, BITRATE))
+    assert [(d.can_id, d.data, d.crc_ok) for d in got] == [
+        (m.arbitration_id, bytes(m.data), True) for m in want] and len(want) > 40
+
+
 @pytest.mark.skipif(shutil.which("sigrok-cli") is None,
                     reason="sigrok-cli is not installed (Debian: apt-get install sigrok-cli)")
 def test_sigrok_decodes_the_can_line(tmp_path: Path) -> None:
-    """sigrok's own CAN decoder reads the line of figure3's first 0.1 s without a warning and
-    finds every frame."""
-    run, _, path = _run("figure3", 0.1, tmp_path, boards=False)
+    """sigrok's own CAN decoder, by the command in docs/waveforms.md, reads every frame of the
+    README's VCD (the boards' lines included) and says nothing: no decoder warning, nothing
+    from its VCD input."""
+    _, (logic, _), want = _readme_vcd(tmp_path)
     out = subprocess.run(
-        ["sigrok-cli", "-I", "vcd", "-i", str(path), "-P",
+        ["sigrok-cli", "-I", "vcd", "-i", str(logic), "-P",
          "can:can_rx=bus.can_rx:nominal_bitrate=1000000", "-A", "can=id:data:warnings"],
         capture_output=True, text=True, check=True, timeout=300)
+    assert out.stderr.strip() == ""
     frames: list[tuple[int, bytes]] = []
     for line in out.stdout.splitlines():
         assert "arning" not in line, line
@@ -302,9 +350,7 @@ def test_sigrok_decodes_the_can_line(tmp_path: Path) -> None:
             frames.append((int(m.group(1)), b""))
         elif m := re.search(r"Data byte \d+: 0x([0-9a-f]{2})", line):
             frames[-1] = (frames[-1][0], frames[-1][1] + bytes.fromhex(m.group(1)))
-    want = [(m.arbitration_id, bytes(m.data))
-            for _, _, m in sorted(run.rig.bus.frames, key=lambda e: e[0])]
-    assert frames == want
+    assert frames == [(m.arbitration_id, bytes(m.data)) for m in want]
 
 
 def test_cycles_timeline_and_vcd(tmp_path: Path, capsys) -> None:
@@ -322,12 +368,15 @@ def test_cycles_timeline_and_vcd(tmp_path: Path, capsys) -> None:
     r = json.loads(capsys.readouterr().out)
     prof = r["profile"]["axes"]
     assert set(prof) == {"1", "2", "3"}
-    assert r["files"] == [str(png), str(vcd), *(str(tmp_path / f"worst-{tag}.vcd")
-                                                for tag in ("command", "typical", "idle"))]
+    stems = ["worst", *(f"worst-{tag}" for tag in ("command", "typical", "idle"))]
+    assert r["files"] == [str(png), *(str(tmp_path / f"{stem}{kind}.vcd") for stem in stems
+                                      for kind in ("", ".full"))]
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    for f in r["files"][1:]:
-        dump = read_vcd(Path(f))
-        assert {f"axis{n}.{s}" for n in (1, 2, 3) for s in SIGNALS} <= set(dump.vars)
+    every = {f"axis{n}.{s}": SIGNALS[s] for n in (1, 2, 3) for s in SIGNALS}
+    for logic, full in zip(r["files"][1::2], r["files"][2::2], strict=True):
+        assert set(every) <= set(read_vcd(Path(full)).vars)
+        assert {v for v, width in every.items() if width == 1} <= set(read_vcd(
+            Path(logic)).vars)
 
     recorded: dict = {}
     fixedpoint.cycles(r["rate_hz"], 3, recorded=recorded)
@@ -365,6 +414,7 @@ def test_run_writes_vcd_and_timeline(tmp_path: Path, capsys) -> None:
                  "--out", str(out), "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert str(vcd) in r["files"] and str(out / "timeline.png") in r["files"]
+    assert str(tmp_path / "free.full.vcd") in r["files"]
     dump = read_vcd(vcd)
     last = max(t for ch in dump.changes.values() for t, _ in ch)
     assert last * dump.step_s <= Fraction(1, 10)
@@ -380,7 +430,7 @@ def test_run_writes_vcd_and_timeline(tmp_path: Path, capsys) -> None:
 def test_gtkwave_reads_the_file(tmp_path: Path) -> None:
     """GTKWave's own reader converts figure3's first 0.1 s (every signal) to its FST format
     and back without losing a change of the CAN line, a DAC value or a routine name."""
-    _, dump, path = _run("figure3", 0.2, tmp_path, boards=True, t_to_s=0.1)
+    _, dump, (_, path) = _run("figure3", 0.2, tmp_path, boards=True, t_to_s=0.1)
     fst, back = tmp_path / "f3.fst", tmp_path / "back.vcd"
     subprocess.run(["vcd2fst", str(path), str(fst)], check=True, capture_output=True,
                    timeout=120)

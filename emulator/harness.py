@@ -99,7 +99,8 @@ class AxisHarness:
         core.jump(self.sym["test_entry"], hw.STACK_TOP)
         t0 = core.t
         self.board._done = False
-        core.run_until(t0 + limit_t)
+        while not self.board._done and core.t < t0 + limit_t:
+            core.run_until(t0 + limit_t)  # (an OUT that re-plans the board's run stops it)
         if not self.board._done:
             raise RuntimeError(f"{routine} did not return within {limit_t} T")
         self.board._done = False
@@ -179,7 +180,8 @@ class AxisHarness:
             part=[self.s16("v_part", 2 * j) for j in range(3)],
             f=[self.s16("v_f", 2 * j) for j in range(3)],
             tau32=self.s32("v_tau32"), tau16=self.s16("v_tau16"),
-            counts=self.s16("v_counts"), dac=self.s16("v_dac"),
+            counts=self.s16("v_counts"), dac=self.s16("v_dac"), base=self.s16("v_base"),
+            kc=self.s16("l_nkc"), bc=self.s16("l_nbc"),
         )
         if self.node != 3:
             t.p = self.s16("v_p")

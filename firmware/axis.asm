@@ -20,6 +20,7 @@
 ;   commands.asm    command acceptance, one step at a time, in the main line
 ;   acceptance.asm  the limits, peak-force, set-CRC and row checks, and their tables
 ;   law.asm, hill.asm, math.asm   the impedance law, one hill, the fixed-point primitives
+;   local.asm       the fast local loop: its coefficients, its base, its interrupt
 ;   node.asm, can.asm             what every impctl firmware shares (timer, PING, CAN sends)
 ;   here            isr_can_tx, test_entry, the generated tables, the filters, the vectors
 
@@ -108,6 +109,7 @@ tc_jump:
         ret
 
         INCLUDE "law.asm"
+        INCLUDE "local.asm"
         INCLUDE "hill.asm"
         INCLUDE "math.asm"
         INCLUDE "node.asm"
@@ -125,3 +127,5 @@ filters:                                ; acceptance ranges (lo, hi) of the CAN 
 
 ; ---- IM 2 vector table -------------------------------------------------------------------------
         VECTOR_TABLE
+        ORG VECTOR_PAGE * 256 + VEC_CMP
+        DW isr_local

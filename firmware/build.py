@@ -34,6 +34,8 @@ class Build:
     """Routine entry points (CALL targets and interrupt handlers) by address."""
     paths: dict[str, Path]
     rate_hz: int = DEFAULT_RATE_HZ
+    local_n: int = 0
+    """Corrections per tick of its fast local loop (golden.AxisConstants.local_n)."""
 
     @property
     def size(self) -> int:
@@ -69,17 +71,20 @@ def routine_entries(image: Image) -> dict[int, str]:
 
 @lru_cache(maxsize=16)
 def cached(name: str = "bringup", rate_hz: int = DEFAULT_RATE_HZ,
-           deadline_period_t: int | None = None) -> Build:
-    """A build without outputs on disk, kept per (firmware, rate, deadline period)."""
-    return build(name, None, rate_hz, deadline_period_t)
+           deadline_period_t: int | None = None, local_n: int = 0) -> Build:
+    """A build without outputs on disk, kept per (firmware, rate, deadline period, local
+    corrections per tick)."""
+    return build(name, None, rate_hz, deadline_period_t, local_n)
 
 
 def build(name: str = "bringup", out_dir: Path | None = None,
-          rate_hz: int = DEFAULT_RATE_HZ, deadline_period_t: int | None = None) -> Build:
+          rate_hz: int = DEFAULT_RATE_HZ, deadline_period_t: int | None = None,
+          local_n: int = 0) -> Build:
     """Assemble firmware ``name`` for a control rate; with ``out_dir``, write the
     .bin/.hex/.lst/.sym/.sym.json (and the generated .inc files). ``deadline_period_t``
     (golden.AxisConstants) only for measuring ticks longer than the rate's period."""
-    return build_source(FIRMWARE_DIR / SOURCES[name], out_dir, rate_hz, name, deadline_period_t)
+    return build_source(FIRMWARE_DIR / SOURCES[name], out_dir, rate_hz, name, deadline_period_t,
+                        local_n)
 
 
 def user_firmware(source: str | Path, rate_hz: int = DEFAULT_RATE_HZ) -> Build:
@@ -99,13 +104,14 @@ def _user_build(path: str, mtime_ns: int, rate_hz: int) -> Build:
 
 
 def build_source(source: Path, out_dir: Path | None = None, rate_hz: int = DEFAULT_RATE_HZ,
-                 name: str | None = None, deadline_period_t: int | None = None) -> Build:
+                 name: str | None = None, deadline_period_t: int | None = None,
+                 local_n: int = 0) -> Build:
     """Assemble any source with the generated includes (and the project's sources) on the
     include path. Outputs (and a copy of the generated includes) are written to ``out_dir``
     only when assembly succeeds."""
     name = name or Path(source).stem
     extra = golden.constants_for_include(golden.AxisConstants(
-        rate_hz=int(rate_hz), deadline_period_t=deadline_period_t))
+        rate_hz=int(rate_hz), deadline_period_t=deadline_period_t, local_n=int(local_n)))
     with tempfile.TemporaryDirectory() as tmp:
         generate.write(Path(tmp), extra, int(rate_hz))
         image = Assembler(include_dirs=[Path(tmp), FIRMWARE_DIR]).assemble_file(source)
@@ -120,4 +126,5 @@ def build_source(source: Path, out_dir: Path | None = None, rate_hz: int = DEFAU
         data = symbols_json(image)
         data["routines"] = {f"{a:#06x}": n for a, n in routines.items()}
         paths["json"].write_text(json.dumps(data, indent=1) + "\n")
-    return Build(name, image, image.binary(0, hardware.ROM_SIZE), routines, paths, int(rate_hz))
+    return Build(name, image, image.binary(0, hardware.ROM_SIZE), routines, paths, int(rate_hz),
+                 int(local_n))

@@ -109,6 +109,8 @@ TAU_LSB = {1: FORMATS["tau32"].scale, 2: FORMATS["tau32"].scale,
 GP0_LSB = TAU_LSB[2] / FORMATS["sincos"].scale  # cosφ·GP0_Q is axis 2's τ32
 CW_LSB = FORMATS["omega"].scale / 2**8  # ω = rnd8(dq·CW_Q)
 CR_LSB = FORMATS["v"].scale / 2**8  # the extension's v = rnd8(dq·CR_Q)
+KQ_LSB = FORMATS["k"].scale * FORMATS["lever"].scale * 2**15  # kq = rnd15(qf · lever²)
+BQ_LSB = FORMATS["b"].scale * FORMATS["lever"].scale * 2**15  # bq = rnd15(b · lever²)
 @dataclass(frozen=True)
 class AxisConstants:
     """Per-build constants (generated into impctl.inc)."""
@@ -118,6 +120,10 @@ class AxisConstants:
     deadline_period_t: int | None = None
     """The period the partial deadline is placed in (None: the rate's): a longer one only for
     measuring a tick's full work at a rate it does not fit (``impctl cycles``)."""
+    local_n: int = 0
+    """Corrections per tick of the fast local loop (local.asm): its samples fall every
+    1/local_n of the period, the first at the timer's edge; 0: none (the compare channel
+    still samples the encoder at the edge, for the full law)."""
 
     @property
     def h_q29(self) -> int:
@@ -169,6 +175,39 @@ class AxisConstants:
 
         return max(1, ((self.deadline_period_t or self.budget_t) - PART_RESERVE_T) // 16)
 
+    @property
+    def local_step_16t(self) -> int:
+        """Tick time between two samples of the local loop, 16 T units (one sample a tick, at
+        the edge, without the loop)."""
+        return self.budget_t // 16 // max(1, self.local_n)
+
+    @property
+    def local_shift(self) -> int:
+        """The rounding shift of the local coefficients' scaling products: 15 where every
+        constant fits 15 bits (rates up to ~50 Hz), else 14."""
+        for sh in (15, 14, 13):
+            if all(max(self.local_kc_k(a, sh), self.local_bc_k(a, sh)) < 1 << 15
+                   for a in AXES):
+                return sh
+        raise ValueError(f"control rate {self.rate_hz} Hz is out of the local loop's range")
+
+    def _dac_per_unit(self, axis: int) -> float:
+        """DAC counts per N·m (per N on axis 3) times one encoder count's angle (length)."""
+        enc = FORMATS[("theta", "phi", "r")[axis - 1]].scale
+        return DAC_ZERO / self.arm.torque_limits[axis - 1] * enc
+
+    def local_kc_k(self, axis: int, sh: int | None = None) -> int:
+        """kc = rnd_sh(kq · this): kq (2^-3 N·m/rad, or N/m on axis 3) to 2^-8 DAC counts per
+        encoder count."""
+        sh = self.local_shift if sh is None else sh
+        return round(KQ_LSB * self._dac_per_unit(axis) * 2**8 * 2**sh)
+
+    def local_bc_k(self, axis: int, sh: int | None = None) -> int:
+        """bc = rnd_sh(bq · this): bq (2^-6 N·m·s/rad, or N·s/m on axis 3) to 2^-8 DAC counts
+        per count/tick of velocity difference D (one count a tick is rate · the count)."""
+        sh = self.local_shift if sh is None else sh
+        return round(BQ_LSB * self._dac_per_unit(axis) * self.rate_hz * 2**8 * 2**sh)
+
     @staticmethod
     def tau_shift(axis: int) -> int:
         """τ32 → τ16 shift: τ16 must reach past the DAC's full scale (±40 N·m needs 2^-9,
@@ -176,9 +215,15 @@ class AxisConstants:
         return {1: 12, 2: 13, 3: 14}[axis]
 
 
+LOCAL_NS = (0, 1, 2, 4, 8)
+"""Corrections per tick the local loop can make: N dw must be a shift of dw."""
+
+
 def constants_for_include(c: AxisConstants) -> dict[str, int]:
     if not 0 < c.cw_q < 32768 or not 0 < c.cr_q < 32768:
         raise ValueError(f"control rate {c.rate_hz} Hz is out of the firmware's range")
+    if c.local_n not in LOCAL_NS:
+        raise ValueError(f"{c.local_n} local corrections a tick: choose from {LOCAL_NS}")
     return {
         "RATE_HZ": c.rate_hz, "H_Q29_LO": c.h_q29 & 0xFFFF, "H_Q29_HI": c.h_q29 >> 16,
         "CW_Q": c.cw_q, "CR_Q": c.cr_q, "GMS_Q": c.gms_q, "GP0_Q": c.gp0_q,
@@ -186,6 +231,12 @@ def constants_for_include(c: AxisConstants) -> dict[str, int]:
         "PART_DEADLINE": c.part_deadline_16t, "STIFF_AXIS": STIFF_AXIS,
         "TICK_16T": c.budget_t // 16,
         "HILL0_AXIS": HILL0_AXIS, "HILL1_AXIS": HILL1_AXIS,
+        "LOCAL_N": c.local_n, "LOCAL_NS": max(1, c.local_n),
+        "LOCAL_LOG2N": max(1, c.local_n).bit_length() - 1, "LOCAL_STEP": c.local_step_16t,
+        "LOCAL_STALE": LOCAL_STALE * max(1, c.local_n), "LOCAL_DW_MAX": LOCAL_DW_MAX,
+        "LOCAL_SH": c.local_shift,
+        **{f"LOCAL_KC{a}": c.local_kc_k(a) for a in AXES},
+        **{f"LOCAL_BC{a}": c.local_bc_k(a) for a in AXES},
     }
 
 
@@ -221,6 +272,12 @@ class TickTrace:
     tau16: int = 0
     counts: int = 0
     dac: int = 0
+    base: int = 0
+    """The torque command before the rate and torque limits (DAC counts − 2048, ±4096): the
+    local loop's base."""
+    kc: int = 0
+    bc: int = 0
+    """The local loop's coefficients this tick left (:func:`local_coefficients`)."""
 
 
 def obstacle_force(x: list[int], c: tuple[int, int, int], iota: int, gain: int) -> list[int]:
@@ -382,12 +439,102 @@ def output(axis: int, inp: TickInputs, p: ParamSet, c: AxisConstants, t: TickTra
     t.tau32 = tau32
     t.tau16 = rnd16s(tau32, c.tau_shift(axis))
     counts = rnd16s(t.tau16 * c.dac_k(axis), 16)
-    # rate limit first, then the torque limit: the output never exceeds the torque limit
-    counts = max(-4096, min(4096, counts))
-    rl = max(0, min(4095, p.rate_limit))
-    counts = max(inp.prev - rl, min(inp.prev + rl, counts))
-    tl = max(0, min(2047, p.torque_limit))
-    counts = max(-tl, min(tl, counts))
-    t.counts = counts
-    t.dac = DAC_ZERO + counts
+    t.base = max(-4096, min(4096, counts))
+    if c.local_n:
+        t.kc, t.bc = local_coefficients(axis, t, p, c, r)
+    t.counts = limit_write(t.base, inp.prev, p)
+    t.dac = DAC_ZERO + t.counts
     return t
+
+
+def limit_write(counts: int, prev: int, p: ParamSet) -> int:
+    """One DAC write's limits (every write, the full law's and each correction's): the rate
+    limit against the previous write first, then the torque limit, so the output never
+    exceeds the torque limit. ``counts`` within ±4096."""
+    rl = max(0, min(4095, p.rate_limit))
+    counts = max(prev - rl, min(prev + rl, counts))
+    tl = max(0, min(2047, p.torque_limit))
+    return max(-tl, min(tl, counts))
+
+
+# ---- the fast local loop (local.asm) ---------------------------------------------------------
+LOCAL_STALE = 2
+"""Periods after which the local loop takes its base as stale (the full law stalled): it then
+corrects by damping alone, never by a stiffness about a state that old."""
+LOCAL_DW_MAX = 4095
+"""The window's encoder difference is clamped to ±this (counts per window) before it is
+scaled by the corrections per tick: far beyond any motion the arm makes."""
+
+
+def column(axis: int, t: TickTrace) -> tuple[int, int, int]:
+    """The unit direction ĵ of this axis's Jacobian column, Q1.15 (law_x's products)."""
+    if axis == 1:
+        return (s16(-t.s_th & 0xFFFF), t.c_th, 0)  # (neg16 wraps, as s16 does)
+    if axis == 2:
+        return (s16(-t.sc & 0xFFFF), s16(-t.ss & 0xFFFF), t.c_ph)
+    return (t.cc, t.cs, t.s_ph)
+
+
+def linear_mask(x: list[int], p: ParamSet) -> tuple[int, int, int]:
+    """1 for each component of the error X0 − X inside its clamp (the valley's force changes
+    with X there), 0 where it is clamped (flat): its e is ±E8."""
+    e8 = max(0, p.elim) * 8
+    return tuple(0 if abs(e) == e8 else 1 for e in clamped_error(x, p))
+
+
+def local_coefficients(axis: int, t: TickTrace, p: ParamSet, c: AxisConstants,
+                       r: int) -> tuple[int, int]:
+    """(kc, bc): the own diagonal of the law's derivative, for the local loop. kc (2^-8 DAC
+    counts per encoder count) from the valley's ĵᵀ K M ĵ (M the linear mask) times lever²;
+    bc (2^-8 DAC counts per count/tick of velocity difference) from b · lever².
+
+    qf = rnd15(Σ_a m_a k_aa jj_aa + Σ_{a<b} (m_a + m_b) k_ab jj_ab), jj_ab = rnd15(j_a j_b),
+    each term added with saturation in that order (axis 1's column has no z: its terms are
+    skipped); lev2 = rnd14(lever²) (2^14 on axis 3); kq = rnd15(qf lev2), bq = rnd15(b lev2);
+    kc = rnd_sh(kq KC), bc = rnd_sh(bq BC) with the build's constants."""
+    j = column(axis, t)
+    m = linear_mask(t.x, p)
+    (k11, k22, k33), (k12, k13, k23) = p.k_diag, p.k_off
+    kd, ko = (k11, k22, k33), {(0, 1): k12, (0, 2): k13, (1, 2): k23}
+    comps = (0, 1) if axis == 1 else (0, 1, 2)
+    acc = 0
+    for a in comps:
+        if m[a]:
+            acc = sat32(acc + kd[a] * rnd16s(j[a] * j[a], 15))
+    for (a, b), k in ko.items():
+        if a in comps and b in comps:
+            term = k * rnd16s(j[a] * j[b], 15)
+            for _ in range(m[a] + m[b]):
+                acc = sat32(acc + term)
+    qf = rnd16s(acc, 15)
+    lev2 = 1 << 14 if axis == 3 else rnd16s((t.rc if axis == 1 else r) ** 2, 14)
+    kq, bq = rnd16s(qf * lev2, 15), rnd16s(p.b * lev2, 15)
+    sh = c.local_shift
+    return rnd16s(kq * c.local_kc_k(axis), sh), rnd16s(bq * c.local_bc_k(axis), sh)
+
+
+@dataclass
+class LocalBase:
+    """What the last full-law tick left the local loop (installed with its DAC write)."""
+
+    base: int = 0  # the full law's command before the limits (±4096)
+    q: int = 0  # u16: the encoder sample it was formed from
+    dq: int = 0  # s16: its own encoder difference over its tick
+    kc: int = 0
+    bc: int = 0
+    age: int = 0  # samples since it was installed
+
+
+def correction(b: LocalBase, q: int, q_prev: int, prev: int, p: ParamSet,
+               c: AxisConstants) -> int:
+    """One correction of the local loop (isr_local), DAC counts − 2048: the base less
+    rnd8(kc (q − q_base) + bc (N dw − dq_base)), dw = q − q_prev the window's difference
+    (clamped to ±LOCAL_DW_MAX), kc taken as 0 on a stale base, then ±4096 and the write's
+    limits against the previous write ``prev``."""
+    dq_s = s16((q - b.q) & 0xFFFF)
+    dw = max(-LOCAL_DW_MAX, min(LOCAL_DW_MAX, s16((q - q_prev) & 0xFFFF)))
+    d = sat16(dw * max(1, c.local_n) - b.dq)
+    kc = 0 if b.age >= LOCAL_STALE * max(1, c.local_n) else b.kc
+    corr = rnd16s(sat32(kc * dq_s + b.bc * d), 8)
+    out = max(-4096, min(4096, sat16(b.base - corr)))
+    return limit_write(out, prev, p)

@@ -259,9 +259,16 @@ law_part:
 ;   in: IX -> parameter set;  out: v_lim, v_a (3 x s16);  clobbers: AF, DE, HL
 ; ---------------------------------------------------------------------------------------------
 stiff_pre:
-        ; the error clamp in e's units: E8 = 8 max(0, elim), at most 32767 (clamping X0 - X
-        ; to +-elim << 15 and then rounding equals rounding and then clamping to +-E8: the
-        ; rounding is monotonic and keeps multiples of 2^12)
+        call elim_e8
+        STIFF_A 0, 0, 2                 ; a_i = k_ii - k_ij - k_ik (golden.stiffness_force)
+        STIFF_A 2, 0, 4
+        STIFF_A 4, 2, 4
+        ret
+; elim_e8 -- the error clamp in e's units: v_lim = E8 = 8 max(0, elim), at most 32760
+;   (clamping X0 - X to +-elim << 15 and then rounding equals rounding and then clamping to
+;   +-E8: the rounding is monotonic and keeps multiples of 2^12).
+;   in: IX -> parameter set;  out: v_lim;  clobbers: AF, HL
+elim_e8:
         ld l, (ix+P_ELIM)
         ld h, (ix+P_ELIM+1)
         bit 7, h
@@ -277,9 +284,6 @@ law_lim8:
         add hl, hl
         add hl, hl
         ld (v_lim), hl
-        STIFF_A 0, 0, 2                 ; a_i = k_ii - k_ij - k_ik (golden.stiffness_force)
-        STIFF_A 2, 0, 4
-        STIFF_A 4, 2, 4
         ret
 lp_stiff:
         ; e = clamp(rnd12(X0 - X)) (golden.clamped_error)
@@ -426,10 +430,11 @@ dmp_st:
 ; ---------------------------------------------------------------------------------------------
 ; law_out -- this tick's torque command from F (golden.output): the projection of F onto this
 ;   axis's Jacobian column less the damping force, times the lever (+ the boom's gravity
-;   torque on axis 2), DAC scaling, then the rate and torque limits.
+;   torque on axis 2), DAC scaling and the clamp to +-4096 (the limits are the write's:
+;   local_install).
 ;   in:       v_f (3 x s16, 2^-7 N: the sum of the three partials), law_x's and law_pre's
-;             outputs, prev_counts, axis_no, IX -> parameter set
-;   out:      v_counts (s16, DAC counts - 2048, limited), v_dac (12-bit), v_p, v_tau32, v_tau16
+;             outputs, axis_no, IX -> parameter set
+;   out:      v_base (s16, DAC counts - 2048, +-4096), v_p, v_tau32, v_tau16
 ;   clobbers: AF, BC, DE, HL
 ;   T-states: see `impctl cycles` (routine "law_out")
 ; ---------------------------------------------------------------------------------------------
@@ -514,28 +519,8 @@ law_dac:
         call mulk
         call rnd16
         ld de, 4096
-        call clamp16            ; |counts| <= 4096 first, so that the change below fits
-        ld de, (prev_counts)
-        or a
-        sbc hl, de              ; change from the previous command
-        ex de, hl
-        ld l, (ix+P_RL)
-        ld h, (ix+P_RL+1)
-        LIMIT_U 4095            ; HL = rate limit, 0..4095
-        ex de, hl
-        call clamp16
-        ld de, (prev_counts)
-        add hl, de              ; rate-limited command
-        ex de, hl
-        ld l, (ix+P_TL)
-        ld h, (ix+P_TL+1)
-        LIMIT_U 2047            ; HL = torque limit, 0..2047
-        ex de, hl
-        call clamp16            ; the output never exceeds the torque limit
-        ld (v_counts), hl
-        ld de, 2048
-        add hl, de
-        ld (v_dac), hl
+        call clamp16            ; |counts| <= 4096, so that a write's change fits
+        ld (v_base), hl         ; before the limits: local_install limits and writes it
         ret
 
 

@@ -91,6 +91,11 @@ init_need:
         in a, (PORT_ENC_HI)
         ld h, a
         ld (last_pos), hl
+        ld (l_s0), hl
+        ld (l_prev), hl
+        xor a                           ; the local loop's first sample at the first edge
+        out (PORT_CMP_LO), a            ; (tick time 0: behind, so in the next period)
+        out (PORT_CMP_HI), a
         xor a
         out (PORT_DAC_LO), a
         ld a, 2048 >> 8

@@ -15,6 +15,8 @@
 ;   commands.asm, acceptance.asm  set_a/b/c (the written set), rx_frame, rx_mask, rx_bad,
 ;                 exp_alive, last_seq, seq_valid, rej_counts, commits, r_crc, c_stage, h_stage,
 ;                 cq_head, cq_count (popped), fresh (set)
+;   local.asm     l_* (the fast local loop: its base, coefficients, samples), v_base
+;                 (law_out), prev_counts (every DAC write)
 ;   the map (axis.asm)  tc_* (test_entry, routine-level tests only)
 ;   the timer interrupt (node.asm)  tick_flag, overruns
 
@@ -128,4 +130,26 @@ js_raw          EQU hb_broken + 1       ; 8 bytes: the JOINT_STATE frame being c
 js_bad          EQU js_raw + 8          ; byte: joint states refused (DLC, CRC, TICK; saturating)
 h_stage         EQU js_bad + 1          ; byte: k + 1 of the hill record at the head whose
                                         ; peak-force check is the next step (0: none)
-RAM_CLEAR       EQU h_stage + 1 - RAM_START
+v_base          EQU h_stage + 1         ; s16: the tick's command before the limits (law_out)
+l_k             EQU v_base + 2          ; byte: index of the local loop's next sample (0..)
+l_age           EQU l_k + 1             ; byte: samples since the base was installed (sat.)
+l_at            EQU l_age + 1           ; word: tick time of the armed sample (16 T units)
+l_s0            EQU l_at + 2            ; u16: the encoder at sample 0 (the tick's sample)
+l_prev          EQU l_s0 + 2            ; u16: the encoder at the previous sample
+l_base          EQU l_prev + 2          ; s16: the base: the full law's command (±4096)
+l_q             EQU l_base + 2          ; u16: the sample the base was formed from
+l_dq            EQU l_q + 2             ; s16: the base's own encoder difference a tick
+l_kc            EQU l_dq + 2            ; s16: stiffness coefficient, 2^-8 counts per count
+l_bc            EQU l_kc + 2            ; s16: damping coefficient, 2^-8 counts per count/tick
+l_rl            EQU l_bc + 2            ; word: the base's rate limit (0..4095)
+l_tl            EQU l_rl + 2            ; word: the base's torque limit (0..2047)
+l_dqs           EQU l_tl + 2            ; s16: q - q_base of the sample (isr_local)
+l_counts        EQU l_dqs + 2           ; s16: the last correction's command (isr_local)
+l_nkc           EQU l_counts + 2        ; s16: kc this tick formed (local_coef)
+l_nbc           EQU l_nkc + 2           ; s16: bc this tick formed
+l_lev2          EQU l_nbc + 2           ; s16: lever^2 (2^-14 m^2)
+l_j             EQU l_lev2 + 2          ; 3 x s16: the own column's unit direction
+l_m             EQU l_j + 6             ; 3 bytes: 1 where the error is not clamped
+l_t             EQU l_m + 3             ; s32: a term of the quadratic form
+l_acc           EQU l_t + 4             ; s32: the quadratic form's sum
+RAM_CLEAR       EQU l_acc + 4 - RAM_START

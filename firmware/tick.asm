@@ -3,8 +3,10 @@
 ; Sample the own encoder, broadcast JOINT_STATE, adopt a committed set if the heartbeat said
 ; so, the own joint's part of the law, wait (bounded) for the other axes' states, the safety
 ; checks (safety.asm), X = L(q), this axis's share of F broadcast as PARTIAL (partials.asm),
-; the others' shares (bounded wait to PART_DEADLINE), the sum, the projection, damping and
-; limits (law.asm), the DAC, AXIS_STATUS (status.asm), the watchdog.
+; the others' shares (bounded wait to PART_DEADLINE), the sum, the projection, damping
+; (law.asm), the local loop's coefficients, the limits and the DAC write with the local
+; loop's new base (local.asm), AXIS_STATUS (status.asm), the watchdog. The own encoder is
+; the local loop's sample 0, taken at the edge.
 ;   RAM owned: part_mask (cleared each tick), rx_age and hb_age (aged), last_pos, in_dq,
 ;   in_th/in_ph/in_rho, tick_count, prev_counts, the adoption (p_u, p_r, u_crc, fresh,
 ;   arm_req, activate cleared)
@@ -26,11 +28,8 @@ tick:
         AGE_HL
         ld hl, hb_age
         AGE_HL
-        in a, (PORT_ENC_LO)
-        ld l, a
-        in a, (PORT_ENC_HI)
-        ld h, a
-        ld de, (last_pos)
+        ld hl, (l_s0)                   ; the encoder as the local loop's sample 0 took it
+        ld de, (last_pos)               ; at the edge (the only reads of the port)
         ld (last_pos), hl
         ld (tx_buf + OFS_JOINT_STATE_POSITION), hl
         push hl
@@ -158,14 +157,9 @@ tick_sum:                               ; F = sat(sat(P1 + P2) + P3), component 
         cp STIFF_AXIS
         call z, law_pre
 tick_out:
-        call law_out
-        ld hl, (v_counts)
-        ld (prev_counts), hl
-        ld hl, (v_dac)
-        ld a, l
-        out (PORT_DAC_LO), a
-        ld a, h
-        out (PORT_DAC_HI), a
+        call law_out                    ; the command before the limits
+        call local_coef                 ; the local loop's coefficients from the same set
+        call local_install              ; limited, written, and the local loop's new base
         call send_status
         ld a, (ping_pending)
         or a

@@ -152,6 +152,7 @@ def test_whole_tick_equals_golden(h, seed, edge):
         tr = h[n].trace()
         assert (tr.x, tr.part, tr.f, tr.tau32, tr.counts) == (g.x, g.part, g.f, g.tau32,
                                                               g.counts)
+        assert (tr.base, tr.kc, tr.bc) == (g.base, g.kc, g.bc)  # the local loop's base
         if n == golden.STIFF_AXIS:  # the axis that computes the stiffness share
             assert tr.e == g.e
         assert dac == g.dac

@@ -1,0 +1,86 @@
+"""The fast local loop (local.asm): its corrections ≡ golden.correction bit for bit, the
+coefficients the full law leaves it, the compare channel's schedule, and the loop on a board."""
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from impctl.emulator.harness import AxisHarness
+from impctl.firmware import golden
+from impctl.firmware.build import cached
+from impctl.protocol.paramset import ParamSet
+
+s16 = st.integers(-32768, 32767)
+u16 = st.integers(0, 65535)
+DESIGNS = [(25, 8), (50, 4)]
+
+
+def _boards() -> dict:
+    return {(rate, n, axis): AxisHarness(cached("axis", rate, local_n=n), axis)
+            for rate, n in DESIGNS for axis in (1, 2, 3)}
+
+
+@pytest.fixture(scope="module")
+def boards():
+    """Boards whose local loop is driven by hand (their sample schedule poked)."""
+    return _boards()
+
+
+@pytest.fixture(scope="module")
+def ticking():
+    """Boards that run whole ticks, their schedule untouched."""
+    return _boards()
+
+
+def _u16(v: int) -> bytes:
+    return (v & 0xFFFF).to_bytes(2, "little")
+
+
+@settings(max_examples=120, deadline=None)
+@given(design=st.sampled_from(DESIGNS), axis=st.sampled_from([1, 2, 3]),
+       base=st.integers(-4096, 4096), q=u16, near=st.integers(-300, 300),
+       window=st.one_of(st.integers(-150, 150), st.integers(-6000, 6000)),
+       dq=st.one_of(st.integers(-600, 600), s16), kc=st.integers(-20000, 20000),
+       bc=st.integers(-20000, 20000), prev=st.integers(-2047, 2047),
+       rl=st.integers(0, 4095), tl=st.integers(0, 2047), age=st.integers(0, 40))
+def test_a_correction_equals_golden(boards, design, axis, base, q, near, window, dq, kc, bc,
+                                    prev, rl, tl, age):
+    """isr_local from a base and a sample: the DAC write and its command are golden's."""
+    rate, n = design
+    h = boards[rate, n, axis]
+    q_base, q_prev = (q - near) & 0xFFFF, (q - window) & 0xFFFF
+    for name, v in (("l_base", base), ("l_q", q_base), ("l_dq", dq), ("l_kc", kc),
+                    ("l_bc", bc), ("l_rl", rl), ("l_tl", tl), ("l_prev", q_prev),
+                    ("prev_counts", prev), ("l_at", 0)):
+        h.poke(name, _u16(v))
+    h.poke("l_k", b"\x01")
+    h.poke("l_age", bytes([age]))
+    h.board.encoder = q
+    writes = len(h.board.dac_history)
+    h.call("isr_local")
+    c = golden.AxisConstants(rate_hz=rate, local_n=n)
+    p = ParamSet(rate_limit=rl, torque_limit=tl)
+    want = golden.correction(golden.LocalBase(base, q_base, dq, kc, bc, min(255, age + 1)),
+                             q, q_prev, prev, p, c)
+    assert h.s16("l_counts") == want
+    assert h.board.dac_history[-1][1] == golden.DAC_ZERO + want
+    assert len(h.board.dac_history) == writes + 1  # one write, whole (never torn)
+    assert int.from_bytes(h.peek("l_prev"), "little") == q  # the next window starts here
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.booleans(), st.sampled_from(DESIGNS))
+def test_the_full_law_leaves_the_golden_coefficients(ticking, seed, edge, design):
+    """A whole tick of the local-loop build: its command, its base and the coefficients kc and
+    bc it leaves the loop are golden's (valley with its linear mask, damping, lever²)."""
+    import numpy as np
+    from impctl.firmware import domain
+
+    rate, n = design
+    c = golden.AxisConstants(rate_hz=rate, local_n=n)
+    s = domain.draw(np.random.default_rng(seed), edge=edge)
+    counts = (s.inp.th, s.inp.ph, s.inp.rho)
+    for axis in (1, 2, 3):
+        h = ticking[rate, n, axis]
+        h.tick(s.inp, s.params, {k: counts[k - 1] for k in (1, 2, 3) if k != axis})
+        tr, g = h.trace(), golden.tick(axis, s.inp, s.params, c)
+        assert (tr.base, tr.kc, tr.bc, tr.counts) == (g.base, g.kc, g.bc, g.counts)

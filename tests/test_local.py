@@ -84,3 +84,22 @@ def test_the_full_law_leaves_the_golden_coefficients(ticking, seed, edge, design
         h.tick(s.inp, s.params, {k: counts[k - 1] for k in (1, 2, 3) if k != axis})
         tr, g = h.trace(), golden.tick(axis, s.inp, s.params, c)
         assert (tr.base, tr.kc, tr.bc, tr.counts) == (g.base, g.kc, g.bc, g.counts)
+
+
+@pytest.mark.parametrize("local_n, held", [(8, True), (0, False)])
+def test_the_rig_holds_a_stiffness_the_whole_law_alone_does_not(monkeypatch, local_n, held):
+    """zwidth's rig trials (K put in the boards' RAM beyond the acceptance limits, free space
+    and the wall) at 25 Hz, K = 2 000 N/m, b = 60 N·s/m: held with 8 corrections a tick, not
+    by the whole law alone; never an overrun or the safe set."""
+    from impctl.host import scenario_runner, zwidth
+
+    fw = cached("axis", 25, local_n=local_n)
+    run_rig = scenario_runner.run_rig
+    monkeypatch.setattr(scenario_runner, "run_rig",
+                        lambda sc, **kw: run_rig(sc, firmware=fw, **kw))
+    for case in ("free", "wall"):
+        t = zwidth.run_trial("rig", 25, case, 2000.0, 60.0)
+        assert not t.via_bus  # beyond today's 25 Hz acceptance box: put in RAM
+        assert t.held is held, (case, t)
+        if held:
+            assert t.overruns == 0 and not t.safe

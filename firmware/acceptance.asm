@@ -323,8 +323,8 @@ set_crc:
 
 ; ---------------------------------------------------------------------------------------------
 ; row_limits -- does every row of |K| of a parameter set sum to at most LIM_K_ROW?
-;   The entries are inside their record limits (|k| <= LIM_K_ROW, checked as each record
-;   arrived), so the 16-bit sums cannot wrap.
+;   The sums are unsigned 16-bit: a carry out of one is past any limit (a stiff K's rows of
+;   three entries of up to 32768 counts can pass 65535).
 ;   in: IX -> parameter set;  out: Z yes, NZ no;  clobbers: AF, BC, DE, HL
 ;   T-states: about 700
 ; ---------------------------------------------------------------------------------------------
@@ -342,7 +342,9 @@ row_limits:
         ld h, (ix+P_KD+1)
         call abs16
         add hl, bc
+        jr c, lim_out                   ; (unsigned sums: a carry is past any limit)
         add hl, de
+        jr c, lim_out
         call rl_check                   ; row 1: |k11| + |k12| + |k13|
         ret nz
         push de                         ; |k13|
@@ -354,15 +356,19 @@ row_limits:
         ld h, (ix+P_KD+3)
         call abs16
         add hl, bc
-        add hl, de
         pop bc                          ; BC = |k13|
+        jr c, lim_out
+        add hl, de
+        jr c, lim_out
         call rl_check                   ; row 2: |k12| + |k22| + |k23|
         ret nz
         ld l, (ix+P_KD+4)
         ld h, (ix+P_KD+5)
         call abs16
         add hl, bc
+        jr c, lim_out
         add hl, de                      ; row 3: |k13| + |k23| + |k33|
+        jr c, lim_out
 rl_check:                               ; Z if HL <= LIM_K_ROW;  clobbers AF, HL
         push de
         ex de, hl

@@ -46,7 +46,7 @@ FORMATS: dict[str, Q] = {q.name: q for q in [
     Q("e", "s16", 2.0**-17, "m", "X0 − X rounded, clamped", "±elim; pair sums e_i + e_j fit too"),
     Q("k", "s16", lsb("CMD_K_DIAG", "K11"), "N/m", "command",
       "stiffness entries k11 k22 k33 k12 k13 k23"),
-    Q("f32", "s32", 2.0**-22, "N", "force accumulators", "a hill's force; K e in 2^-21 N"),
+    Q("f32", "s32", 2.0**-22, "N", "force accumulators", "a hill's force; K e in 2^-19 N"),
     Q("part", "s16", 2.0**-7, "N", "each axis's share of F (PARTIAL_n)",
       "K e + force + weight; a hill"),
     Q("f", "s16", lsb("CMD_FORCE", "FX"), "N", "sum of the three shares; command force", "±256 N"),

@@ -312,8 +312,13 @@ def obstacle_force(x: list[int], c: tuple[int, int, int], iota: int, gain: int) 
     return [sat32((s * d[j]) << 3) for j in range(3)]
 
 
+STIFF_SHIFT = round(math.log2(FORMATS["part"].scale / (FORMATS["k"].scale
+                                                     * FORMATS["e"].scale)))
+"""K·e's products (k times e) rounded to the share's LSB: 2^-19 N to 2^-7 N."""
+
+
 def stiffness_force(e: list[int], p: ParamSet) -> list[int]:
-    """K·e in 2^-21 N by six products (K symmetric: F_i = a_i e_i + Σ_{j≠i} k_ij (e_i + e_j)
+    """K·e in 2^-19 N by six products (K symmetric: F_i = a_i e_i + Σ_{j≠i} k_ij (e_i + e_j)
     with a_i = k_ii − Σ_{j≠i} k_ij; |a_i| is at most row i's |K| sum, and with |e_j| ≤ elim
     < 0.125 m the pair sums fit s16 in 2^-17 m)."""
     (k11, k22, k33), (k12, k13, k23) = p.k_diag, p.k_off
@@ -329,7 +334,8 @@ def stiffness_partial(e: list[int], p: ParamSet, c: AxisConstants) -> tuple[int,
     """The stiffness axis's share of F (STIFF_AXIS), 2^-7 N: K·e rounded, the commanded force
     and, with FLAG_GRAVITY, the sliding mass's weight as a vertical force (its projection onto
     axes 2 and 3 is their share of gravity compensation: r·cosφ·m·g and sinφ·m·g)."""
-    f = [sat16(rnd16s(v, 14) + p.force[j]) for j, v in enumerate(stiffness_force(e, p))]
+    f = [sat16(rnd16s(v, STIFF_SHIFT) + p.force[j])
+         for j, v in enumerate(stiffness_force(e, p))]
     if p.flags & FLAG_GRAVITY:
         f[2] = sat16(f[2] + c.gms_q)
     return (f[0], f[1], f[2])

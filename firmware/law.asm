@@ -219,14 +219,15 @@ STIFF_T MACRO e1, e2, ko, t
         ld (v_t3+t+2), de
         ENDM
 
-; STIFF_ROW row, ta, tb -- v_part + row = sat16(rnd14(a_i e_i + t_a + t_b) + F_cmd,row)
+; STIFF_ROW row, ta, tb -- v_part + row = sat16(rnd12(a_i e_i + t_a + t_b) + F_cmd,row)
+;   (k 2^-2 N/m times e 2^-17 m is 2^-19 N: golden.STIFF_SHIFT = 12 to the share's 2^-7 N)
 STIFF_ROW MACRO row, ta, tb
         ld hl, (v_a+row)
         ld de, (v_e+row)
         call mul16s
         ACC32 v_t3+ta, adc
         ACC32 v_t3+tb, adc
-        call rnd14
+        call rnd12
         ld e, (ix+P_FORCE+row)
         ld d, (ix+P_FORCE+row+1)
         call add_sat16                  ; + the commanded force

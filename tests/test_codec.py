@@ -35,7 +35,7 @@ def test_frames_decode_with_the_dbc_to_the_physical_command():
     assert x0["X"] == pytest.approx(cmd.x0[0], abs=2**-14)
     assert x0["Z"] == pytest.approx(cmd.x0[2], abs=2**-14)
     kd = check(frames[1])
-    assert kd["K11"] == pytest.approx(cmd.k[0, 0], abs=1 / 16)
+    assert kd["K11"] == pytest.approx(cmd.k[0, 0], abs=dbc.lsb("CMD_K_DIAG", "K11"))
     damp = check(frames[3])
     assert damp["B"] == pytest.approx(cmd.b[0, 0], abs=1 / 128)
     obs = check(frames[5])

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 from impctl.firmware import acceptance, domain
 from impctl.firmware.build import DEFAULT_RATE_HZ, cached
+from impctl.firmware.formats import FORMATS
 from impctl.host import zwidth
 from impctl.host.cli import main
 from impctl.protocol.codec import CommandError, Encoder, validate
@@ -54,7 +55,7 @@ def test_acceptance_limits_come_from_the_measured_region() -> None:
     assert LIM.k_max == pytest.approx(min(domain.K_MAX, box["k_max"] * (1 - table["margin"])))
     assert (LIM.b_min, LIM.b_max) == (box["b_min"], min(domain.B_MAX, box["b_max"]))
     lim = acceptance.limits(DEFAULT_RATE_HZ)
-    assert lim["K_ROW"] == round(LIM.k_max * 16)
+    assert lim["K_ROW"] == round(LIM.k_max / FORMATS["k"].scale)
     sym = cached("axis", DEFAULT_RATE_HZ).image.symbols
     assert sym["LIM_K_ROW"] == lim["K_ROW"] and sym["LIM_B_MIN"] == lim["B_MIN"]
     cmd = zwidth.trial_scenario(LIM.k_max, LIM.b_min, "free").command

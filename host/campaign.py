@@ -8,11 +8,13 @@ and on any scheduler: a worker only ever decides *where* an item runs, never wha
 from __future__ import annotations
 
 import os
+import signal
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from .recorder import stop_on_signals
+from .recorder import held, stop_on_signals
 
 Progress = Callable[[int, int], None]
 
@@ -45,37 +47,47 @@ def run(fn: Callable[[Any], Any], items: Sequence[Any], workers: int | None = No
     any running Dask scheduler), on that cluster. ``fn`` and the items must pickle (a
     module-level function and plain data). Ctrl-C or SIGTERM raises :class:`Interrupted`
     with the results of the leading items that finished."""
-    with stop_on_signals(interrupt=True):  # SIGTERM as Ctrl-C (the local workers inherit it)
+    with stop_on_signals(interrupt=True) as stop:  # SIGTERM as Ctrl-C
         if scheduler:
             return _on_dask(fn, items, scheduler, progress)
-        return _local(fn, items, workers or default_workers(), progress)
+        return _local(fn, items, workers or default_workers(), progress, stop)
+
+
+def _worker_signals() -> None:
+    """A local worker leaves stopping to the campaign: it ignores Ctrl-C and ends at SIGTERM at
+    once (it inherits the campaign's handlers), so that the campaign stops it with itself."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _local(fn: Callable[[Any], Any], items: Sequence[Any], n: int,
-           progress: Progress | None) -> list[Any]:
+           progress: Progress | None, stop: dict) -> list[Any]:
     out: list[Any] = []
-    if n == 1 or len(items) <= 1:
-        try:
-            for i, item in enumerate(items):
-                out.append(fn(item))
-                if progress is not None:
-                    progress(i + 1, len(items))
-        except KeyboardInterrupt:
-            raise Interrupted(out) from None
-        return out
-    pool = ProcessPoolExecutor(min(n, len(items)))
+    pool = None
     try:
-        for i, r in enumerate(pool.map(fn, items)):
+        if n == 1 or len(items) <= 1:
+            results = map(fn, items)
+        else:
+            pool = ProcessPoolExecutor(min(n, len(items)), initializer=_worker_signals)
+            with held(stop):  # the workers fork at the first item: each known to the pool
+                results = pool.map(fn, items)
+        for r in results:
             out.append(r)
             if progress is not None:
-                progress(i + 1, len(items))
-    except KeyboardInterrupt:
-        running = list((pool._processes or {}).values())  # shutdown forgets them
-        pool.shutdown(wait=False, cancel_futures=True)
-        for worker in running:  # stop their items too: a SIGTERM may have reached only us
-            worker.terminate()
+                progress(len(out), len(items))
+            if stop["signal"] is not None:  # its KeyboardInterrupt was lost, raised where
+                raise KeyboardInterrupt(stop["signal"])  # Python ignores exceptions
+    except (KeyboardInterrupt, BrokenProcessPool) as e:
+        if isinstance(e, BrokenProcessPool) and stop["signal"] is None:
+            raise  # a worker died of itself (a SIGTERM to the group may end them first)
+        if pool is not None:
+            running = list((pool._processes or {}).values())  # shutdown forgets them
+            pool.shutdown(wait=False, cancel_futures=True)
+            for worker in running:  # their items too
+                worker.terminate()
         raise Interrupted(out) from None
-    pool.shutdown()
+    if pool is not None:
+        pool.shutdown()
     return out
 
 

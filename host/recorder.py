@@ -5,6 +5,7 @@ interruption and readable; and the stop flag that SIGINT and SIGTERM set."""
 from __future__ import annotations
 
 import csv
+import os
 import signal
 import threading
 from contextlib import contextmanager
@@ -60,12 +61,17 @@ def stop_on_signals(interrupt: bool = False):
     """A dict whose "signal" entry names SIGINT/SIGTERM once one arrived (main thread only;
     elsewhere nothing is installed and the entry stays None). ``interrupt``: each also raises
     KeyboardInterrupt there, so that SIGTERM stops work that cannot poll the entry (a campaign
-    waiting on its items) as Ctrl-C does."""
-    state: dict[str, str | None] = {"signal": None}
+    waiting on its items) as Ctrl-C does; not while the dict is :func:`held`."""
+    state: dict = {"signal": None, "held": False}
+    owner = os.getpid()
 
     def on_signal(signum, _frame):
+        if os.getpid() != owner:  # a child forked meanwhile (a pool's worker): not its stop
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
         state["signal"] = signal.Signals(signum).name
-        if interrupt:
+        if interrupt and not state["held"]:
             raise KeyboardInterrupt(state["signal"])
 
     old = {}
@@ -76,3 +82,17 @@ def stop_on_signals(interrupt: bool = False):
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+
+
+@contextmanager
+def held(state: dict):
+    """No KeyboardInterrupt from ``stop_on_signals(interrupt=True)`` (its ``state``) inside,
+    for code that an exception midway would leave inconsistent (forking a pool's workers): a
+    signal that arrives meanwhile raises it at the end."""
+    state["held"] = True
+    try:
+        yield
+    finally:
+        state["held"] = False
+    if state["signal"] is not None:
+        raise KeyboardInterrupt(state["signal"])

@@ -3,6 +3,7 @@ interruption and readable; SIGTERM ends the monitor and the campaigns as Ctrl-C 
 
 import csv
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -47,10 +48,19 @@ def test_interrupted_run_leaves_complete_readable_logs(tmp_path, sig):
 IMPCTL = [sys.executable, "-m", "impctl.host.cli"]
 
 
+def _impctl(*args: str) -> subprocess.Popen:
+    """The CLI in a session of its own (its workers with it)."""
+    return subprocess.Popen([*IMPCTL, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+
+
 def _terminate_once_it_catches_sigterm(proc: subprocess.Popen, settle_s: float = 0.0,
+                                       group: bool = False,
                                        timeout_s: float = 30.0) -> tuple[str, str]:
-    """SIGTERM to ``proc`` once it has a handler for it (Linux: SigCgt in /proc; elsewhere, or
-    after ``timeout_s``, anyway) and ``settle_s`` later; its stdout and stderr."""
+    """SIGTERM to ``proc`` (``group``: to its whole process group, as ``timeout`` and systemd
+    send it) once it has a handler for it (Linux: SigCgt in /proc; elsewhere, or after
+    ``timeout_s``, anyway) and ``settle_s`` later; its stdout and stderr once every process
+    holding them ended."""
     status = Path(f"/proc/{proc.pid}/status")
     t_end = time.monotonic() + timeout_s
     while status.exists() and time.monotonic() < t_end and proc.poll() is None:
@@ -60,29 +70,33 @@ def _terminate_once_it_catches_sigterm(proc: subprocess.Popen, settle_s: float =
             break
         time.sleep(0.02)
     time.sleep(settle_s)
-    proc.send_signal(signal.SIGTERM)
-    return proc.communicate(timeout=60)
+    if group:
+        os.killpg(proc.pid, signal.SIGTERM)
+    else:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        return proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)  # it, or a worker it left, still runs
+        raise
 
 
 def test_sigterm_ends_the_monitor_with_its_summary():
-    proc = subprocess.Popen([*IMPCTL, "monitor", "--interface", "virtual", "--json"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = _impctl("monitor", "--interface", "virtual", "--json")
     stdout, stderr = _terminate_once_it_catches_sigterm(proc)
     assert proc.returncode == 0, stderr
     summary = json.loads(stdout)
     assert summary["frames"] == 0 and set(summary["axes"]) == {"1", "2", "3"}  # none heard
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_sigterm_ends_a_campaign_with_its_partial_report(tmp_path, workers):
-    """As Ctrl-C: the report over the runs that finished, its files written (the float
-    engine's runs take milliseconds; all 5 000 would take minutes)."""
+@pytest.mark.parametrize("workers, group", [(1, False), (2, False), (2, True)])
+def test_sigterm_ends_a_campaign_with_its_partial_report(tmp_path, workers, group):
+    """As Ctrl-C: the report over the runs that finished, its files written, no worker left
+    running (the float engine's runs take milliseconds; all 5 000 would take minutes)."""
     out = tmp_path / "sweep"
-    proc = subprocess.Popen([*IMPCTL, "sweep", "free", "--engine", "float", "--seeds", "0-4999",
-                             "--duration", "0.2", "--workers", str(workers), "--out", str(out),
-                             "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
-    stdout, stderr = _terminate_once_it_catches_sigterm(proc, settle_s=0.5)
+    proc = _impctl("sweep", "free", "--engine", "float", "--seeds", "0-4999", "--duration",
+                   "0.2", "--workers", str(workers), "--out", str(out), "--json")
+    stdout, stderr = _terminate_once_it_catches_sigterm(proc, settle_s=0.5, group=group)
     assert proc.returncode == 0, stderr
     r = json.loads(stdout)
     assert r["interrupted"] and 0 < len(r["rows"]) < 5000

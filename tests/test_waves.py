@@ -290,24 +290,26 @@ def test_busy_line_matches_the_tick_records(tmp_path: Path) -> None:
     assert checked >= 4
 
 
-def _readme_vcd(tmp: Path):
+@pytest.fixture(scope="module")
+def readme_vcd(tmp_path_factory):
     """What the README's example ``impctl run figure3 --out out/ --vcd out/figure3.vcd
-    --vcd-to 0.1`` writes (boards included), the run, and the frames that ended in the
-    window."""
-    run, dump, paths = _run("figure3", 0.12, tmp, boards=True, t_to_s=0.1)
+    --vcd-to 0.1`` writes (boards included): the dump of every signal, the two files' paths,
+    and the frames that ended in the window."""
+    run, dump, paths = _run("figure3", 0.12, tmp_path_factory.mktemp("readme"), boards=True,
+                            t_to_s=0.1)
     want = [m for end, _, m in sorted(run.rig.bus.frames, key=lambda e: e[0])
             if end <= round(0.1 * CLOCK_HZ)]
     return dump, paths, want
 
 
-def test_the_logic_file_is_what_sigrok_reads(tmp_path: Path) -> None:
+def test_the_logic_file_is_what_sigrok_reads(readme_vcd) -> None:
     """The README's VCD holds what sigrok's VCD input reads, and only that: one-bit wires in
     the one scope libsigrok's own VCD files have, each named ``scope.signal`` and unique
     (sigrok 0.5 names a channel by its reference alone: the boards' lines would share their
     names), no strings and no vectors in the header or the changes (sigrok 0.5 stops at the
     first vector change and warns at each string's). Its CAN line decodes to every frame of
     the window and each line is the one in the file with every signal."""
-    full, (logic, _), want = _readme_vcd(tmp_path)
+    full, (logic, _), want = readme_vcd
     scopes, refs, kinds = [], [], set()
     with logic.open("rb") as fh:
         for tok in tokenize(fh):
@@ -333,11 +335,11 @@ def test_the_logic_file_is_what_sigrok_reads(tmp_path: Path) -> None:
 
 @pytest.mark.skipif(shutil.which("sigrok-cli") is None,
                     reason="sigrok-cli is not installed (Debian: apt-get install sigrok-cli)")
-def test_sigrok_decodes_the_can_line(tmp_path: Path) -> None:
+def test_sigrok_decodes_the_can_line(readme_vcd) -> None:
     """sigrok's own CAN decoder, by the command in docs/waveforms.md, reads every frame of the
     README's VCD (the boards' lines included) and says nothing: no decoder warning, nothing
     from its VCD input."""
-    _, (logic, _), want = _readme_vcd(tmp_path)
+    _, (logic, _), want = readme_vcd
     out = subprocess.run(
         ["sigrok-cli", "-I", "vcd", "-i", str(logic), "-P",
          "can:can_rx=bus.can_rx:nominal_bitrate=1000000", "-A", "can=id:data:warnings"],

@@ -16,6 +16,7 @@ the period.
 from __future__ import annotations
 
 import bisect
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -119,6 +120,12 @@ class Board:
         """Compare matches while the previous VEC_CMP request was still unserved."""
         self.cmp_history: list[int] = []
         """The T-state of every compare match (the fast loop's samples are due then)."""
+        self.enc_reads: list[int] = []
+        """The T-state of every encoder latch (PORT_ENC_LO read): when the firmware sampled."""
+        self.edge_halted: list[tuple[int, int]] = []
+        """(timer edge, halted T-states so far) at every edge: a period's busy T-states are
+        its length less the halted ones, whatever ran in it (the tick, every interrupt, the
+        command steps)."""
         core_cls = CORES.get(self.config.core)
         if core_cls is None:
             raise ValueError(f"unknown core {self.config.core!r}: choose from {sorted(CORES)}")
@@ -143,6 +150,7 @@ class Board:
     def _in(self, port: int) -> int:
         if port == P["PORT_ENC_LO"]:
             self._enc_latch = self.encoder & 0xFFFF
+            self.enc_reads.append(self.core.io_time())
             return self._enc_latch & 0xFF
         if port == P["PORT_ENC_HI"]:
             return self._enc_latch >> 8
@@ -273,6 +281,7 @@ class Board:
             self._cmp_at = None
 
     def _timer_edge(self, edge: int) -> None:
+        self.edge_halted.append((edge, self.core.halted_now))
         if self._open is not None or self._timer_pending:
             self.overruns += 1
             if self._open is not None:
@@ -400,8 +409,15 @@ class Board:
     def trim(self, keep: int) -> None:
         """Forget all but the last ``keep`` entries of every history this board keeps (DAC
         writes, frames sent, tick records, faults): a board that runs for days."""
-        for history in (self.dac_history, self.sent, self.ticks, self.faults, self.cmp_history):
+        for history in (self.dac_history, self.sent, self.ticks, self.faults, self.cmp_history,
+                        self.edge_halted, self.enc_reads):
             del history[:-keep]
+
+    def period_busy(self, since_t: int = 0) -> list[int]:
+        """Busy T-states of every whole period from the edge at or after ``since_t``: the
+        period less its halted T-states (to the instruction at the edges)."""
+        marks = [m for m in self.edge_halted if m[0] >= since_t]
+        return [(e1 - e0) - (h1 - h0) for (e0, h0), (e1, h1) in itertools.pairwise(marks)]
 
     def run_ticks(self, n: int) -> None:
         self.run_until(self.core.t + n * self.config.budget_t)

@@ -114,7 +114,8 @@ class AxisHarness:
     # -- one whole tick --------------------------------------------------------------------
     def tick(self, inp: golden.TickInputs, params: golden.ParamSet,
              others: dict[int, int]) -> int:
-        """Run one timer tick of the firmware with these inputs; return the DAC value.
+        """Run one timer tick of the firmware with these inputs; return the DAC value it
+        wrote.
 
         ``others`` gives the joint counts of the other axes (node -> count), as if their
         JOINT_STATE frames had arrived; ``inp`` carries this axis's own count via th/ph/rho.
@@ -141,7 +142,8 @@ class AxisHarness:
             self.board.run_until(self.board.t + budget)
         else:
             raise RuntimeError(f"axis {self.node}: the tick did not complete")
-        return self.board.dac
+        return int.from_bytes(self.peek("v_dac"), "little")  # its own write (the local
+        # loop's corrections may follow it)
 
     def _feed_partials(self, inp: golden.TickInputs, params: golden.ParamSet) -> None:
         """The other axes' PARTIAL frames of the coming tick, as the golden model computes them

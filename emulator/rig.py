@@ -13,22 +13,26 @@ python-can bus for monitors.
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import can
 import numpy as np
 from impctl.firmware.build import DEFAULT_RATE_HZ, Build, cached
 from impctl.firmware.formats import FORMATS, to_q
 from impctl.firmware.golden import STIFF_AXIS
-from impctl.firmware.hardware import CLOCK_HZ, DAC_ZERO
+from impctl.firmware.hardware import CLOCK_HZ, DAC_ZERO, VECTORS
 from impctl.protocol.dbc import AXES
 from impctl.reference.params import DEFAULT_ARM, ArmParams
 from impctl.reference.plant import Plant
 
 from .board import Board, BoardConfig
 from .bus import SUPERVISOR, BusModel
+
+VEC_CMP = VECTORS["VEC_CMP"]
 
 
 def to_counts(q: np.ndarray) -> tuple[int, int, int]:
@@ -75,6 +79,11 @@ class Rig:
             b.on_transmit = lambda msg, t, n=node: self.bus.submit(n, msg, t)
             self.boards[node] = b
         self.bus.nodes = self.boards
+        self.cmp_taken: dict[int, list[int]] = {node: [] for node in AXES}
+        """When each board took its compare interrupts (the local loop's samples)."""
+        for node, b in self.boards.items():
+            b.irq_listeners.append(lambda t, vec, n=node: self.cmp_taken[n].append(t)
+                                   if vec == VEC_CMP else None)
         self.order = (STIFF_AXIS, *(n for n in AXES if n != STIFF_AXIS))
         """The order the boards run each slice in: the stiffness axis first. Its partial force
         is the last share of a tick to be sent (about 18 600 T after the edge at 70 Hz) and
@@ -92,6 +101,8 @@ class Rig:
         self._sample_encoders()
         self.t = 0
         self.t0 = self.budget_t
+        self.state0: dict[int, dict[str, int]] = {}
+        """Each board's local-loop state when the run's period 0 starts (:meth:`boot`)."""
 
     def _sample_encoders(self) -> None:
         for node, count in zip(AXES, to_counts(self.plant.q), strict=True):
@@ -144,6 +155,7 @@ class Rig:
                 if half == 0 and each_period is not None:
                     each_period()
         self.t0 = self.t
+        self.state0 = self.local_state()
 
     def _boards_until(self, t_end: int) -> None:
         """The boards (and the bus between them) in slices to ``t_end``, the plant held still."""
@@ -206,6 +218,62 @@ class Rig:
                 if 0 <= k < ticks:
                     taken = min(self.budget_t, -(-(rem + 1) // self.slice_t) * self.slice_t)
                     out[k, col] = min(out[k, col], taken / self.budget_t)
+        return out
+
+    LOCAL_STATE: ClassVar[dict[str, bool]] = {
+        "l_base": True, "l_q": False, "l_dq": True, "l_kc": True, "l_bc": True, "l_rl": False,
+        "l_tl": False, "l_prev": False, "prev_counts": True, "last_pos": False}
+    """The RAM words of a board's local-loop state (True: signed)."""
+
+    def local_state(self) -> dict[int, dict[str, int]]:
+        """Each board's local loop as its RAM holds it now (a twin's starting point): the base,
+        the last write, the window's start, the full law's last sample, the base's age."""
+        sym = self.fw.image.symbols
+        if "l_base" not in sym:
+            return {}
+        out = {}
+        for node, b in self.boards.items():
+            st = {name: int.from_bytes(b.read_ram(sym[name], 2), "little", signed=signed)
+                  for name, signed in self.LOCAL_STATE.items()}
+            st["l_age"] = b.read_ram(sym["l_age"], 1)[0]
+            out[node] = st
+        return out
+
+    def slice_of(self, t: int) -> tuple[int, int]:
+        """(period of the run, slice within it) of T-state ``t``: period 0 starts at ``t0``; the
+        slice is the plant's piece the instant falls in (a DAC write takes effect at its end)."""
+        k, rem = divmod(t - self.t0, self.budget_t)
+        return k, min(rem // self.slice_t, len(self.slice_grid()) - 1)
+
+    def local_events(self, ticks: int) -> list[dict[int, list[tuple[str, int, int]]]]:
+        """What each axis did in each period of the run, in order: ("sample", k, slice) for the
+        k-th encoder sample of its tick (the local loop's interrupt; k = 0 at the edge, the
+        full law's sample too), ("write", k, slice) for that interrupt's correction, and
+        ("write", -1, slice) for the full law's own write; ``slice`` where the sample was read
+        or the write took effect. Twins replay it (host.twins)."""
+        out: list[dict[int, list[tuple[str, int, int]]]] = [
+            {n: [] for n in AXES} for _ in range(ticks)]
+        n_local = max(1, self.fw.local_n)
+        step = self.budget_t // n_local
+        for node in AXES:
+            b = self.boards[node]
+            events: list[tuple[int, int, str, int]] = []  # (t, order, kind, k)
+            for t in b.enc_reads:
+                events.append((t, 0, "sample", ((t - self.t0) % self.budget_t) // step))
+            taken = sorted(self.cmp_taken[node])
+            writes = [t for t, _ in b.dac_history]
+            own = set()
+            for a in taken:  # the interrupt's write is the first after it takes the CPU
+                i = bisect.bisect_left(writes, a)
+                if i < len(writes) and self.fw.local_n:
+                    own.add(i)
+            for i, t in enumerate(writes):
+                k = ((t - self.t0) % self.budget_t) // step if i in own else -1
+                events.append((t, 1, "write", k))
+            for t, _, kind, k in sorted(events):
+                p, sl = self.slice_of(t)
+                if 0 <= p < ticks:
+                    out[p][node].append((kind, k, sl))
         return out
 
     def write_log(self, path: Path) -> None:

@@ -71,15 +71,15 @@ def routine_entries(image: Image) -> dict[int, str]:
 
 @lru_cache(maxsize=16)
 def cached(name: str = "bringup", rate_hz: int = DEFAULT_RATE_HZ,
-           deadline_period_t: int | None = None, local_n: int = 0) -> Build:
+           deadline_period_t: int | None = None, local_n: int | None = None) -> Build:
     """A build without outputs on disk, kept per (firmware, rate, deadline period, local
-    corrections per tick)."""
+    corrections per tick: None, the rate's default design)."""
     return build(name, None, rate_hz, deadline_period_t, local_n)
 
 
 def build(name: str = "bringup", out_dir: Path | None = None,
           rate_hz: int = DEFAULT_RATE_HZ, deadline_period_t: int | None = None,
-          local_n: int = 0) -> Build:
+          local_n: int | None = None) -> Build:
     """Assemble firmware ``name`` for a control rate; with ``out_dir``, write the
     .bin/.hex/.lst/.sym/.sym.json (and the generated .inc files). ``deadline_period_t``
     (golden.AxisConstants) only for measuring ticks longer than the rate's period."""
@@ -105,13 +105,14 @@ def _user_build(path: str, mtime_ns: int, rate_hz: int) -> Build:
 
 def build_source(source: Path, out_dir: Path | None = None, rate_hz: int = DEFAULT_RATE_HZ,
                  name: str | None = None, deadline_period_t: int | None = None,
-                 local_n: int = 0) -> Build:
+                 local_n: int | None = None) -> Build:
     """Assemble any source with the generated includes (and the project's sources) on the
     include path. Outputs (and a copy of the generated includes) are written to ``out_dir``
     only when assembly succeeds."""
     name = name or Path(source).stem
-    extra = golden.constants_for_include(golden.AxisConstants(
-        rate_hz=int(rate_hz), deadline_period_t=deadline_period_t, local_n=int(local_n)))
+    c = golden.AxisConstants(rate_hz=int(rate_hz), deadline_period_t=deadline_period_t,
+                             local_n=local_n)
+    extra = golden.constants_for_include(c)
     with tempfile.TemporaryDirectory() as tmp:
         generate.write(Path(tmp), extra, int(rate_hz))
         image = Assembler(include_dirs=[Path(tmp), FIRMWARE_DIR]).assemble_file(source)
@@ -127,4 +128,4 @@ def build_source(source: Path, out_dir: Path | None = None, rate_hz: int = DEFAU
         data["routines"] = {f"{a:#06x}": n for a, n in routines.items()}
         paths["json"].write_text(json.dumps(data, indent=1) + "\n")
     return Build(name, image, image.binary(0, hardware.ROM_SIZE), routines, paths, int(rate_hz),
-                 int(local_n))
+                 c.local_n)

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 
 from impctl.protocol.dbc import AXES
+from impctl.protocol.limits import local_n_for
 from impctl.protocol.paramset import (  # noqa: F401  (the record contract, re-exported)
     FLAG_GRAVITY,
     FLAG_OBS0,
@@ -120,10 +121,15 @@ class AxisConstants:
     deadline_period_t: int | None = None
     """The period the partial deadline is placed in (None: the rate's): a longer one only for
     measuring a tick's full work at a rate it does not fit (``impctl cycles``)."""
-    local_n: int = 0
+    local_n: int | None = None
     """Corrections per tick of the fast local loop (local.asm): its samples fall every
     1/local_n of the period, the first at the timer's edge; 0: none (the compare channel
-    still samples the encoder at the edge, for the full law)."""
+    still samples the encoder at the edge, for the full law); None: the rate's default
+    design (protocol.limits.local_n_for)."""
+
+    def __post_init__(self) -> None:
+        if self.local_n is None:
+            object.__setattr__(self, "local_n", local_n_for(self.rate_hz))
 
     @property
     def h_q29(self) -> int:

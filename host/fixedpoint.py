@@ -3,6 +3,7 @@ model and the float law, and its T-states per tick on the emulated boards."""
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import can
@@ -168,6 +169,10 @@ def _run_workload(fw, wl: str, s: domain.Sample, period_t: int, ticks: int, core
     waveforms (:class:`~impctl.emulator.waves.Waves`)."""
     h = BoardsOnBus(fw, core, period_t=period_t, clock_hz=clock_hz, hb_offset_t=hb_offset_t)
     prof = Profiler(fw.routines, h.boards[PROFILED_AXIS].core)
+    cmp_taken: dict[int, list[int]] = {n: [] for n in h.boards}
+    for n, b in h.boards.items():  # when each board took its compare interrupts
+        b.irq_listeners.append(lambda t, vec, n=n: cmp_taken[n].append(t)
+                               if vec == hw.VECTORS["VEC_CMP"] else None)
     h.run_until(period_t // 2)  # boot: init runs, then the CPUs halt
     h.set_params(s.params)
     enc = Encoder()
@@ -211,6 +216,8 @@ def _run_workload(fw, wl: str, s: domain.Sample, period_t: int, ticks: int, core
         running = [t for t in b.ticks if t.done_t is None or t.done_t >= first_edge]
         during = [sum(1 for e in cmd_ends if t.start_t <= e <= t.done_t) for t in done]
         out[n] = {"busy": [t.busy_t for t in done],
+                  "period_busy": b.period_busy(first_edge),
+                  "corrections": _corrections(fw, b, cmp_taken[n], first_edge, period_t),
                   "ends": [t.done_t - t.edge_t for t in done],
                   "all_busy": [t.busy_t for t in b.ticks if t.busy_t is not None],
                   "overruns": b.overruns - base[n],
@@ -229,6 +236,30 @@ def _run_workload(fw, wl: str, s: domain.Sample, period_t: int, ticks: int, core
 
         out["recorded"] = (waves, longest_tick(h.boards, first_edge)[0])
     return out
+
+
+PERIOD_MARGIN = 0.9
+"""The share of the period the busiest period (worst tick with a command, every interrupt of
+the local loop included) may take: the rest is the margin a firmware change must keep."""
+
+
+def _corrections(fw: Build, b, taken: list[int], since_t: int, period_t: int) -> list[dict]:
+    """The local loop's corrections of the measured periods, by their index in the tick: the
+    tick time they are due, and from that match to their DAC write (the interrupt writes
+    before anything else can: it runs with interrupts off) min and max, T-states."""
+    if not fw.local_n:
+        return []
+    step = 16 * golden.AxisConstants(rate_hz=fw.rate_hz, local_n=fw.local_n).local_step_16t
+    writes = [t for t, _ in b.dac_history]
+    lat: dict[int, list[int]] = {}
+    for m, a in zip((m for m in b.cmp_history if m >= since_t), (a for a in taken if a >= since_t),
+                    strict=False):
+        i = bisect.bisect_left(writes, a)
+        if i < len(writes):
+            k = round(((m - since_t) % period_t) / step) % fw.local_n
+            lat.setdefault(k, []).append(writes[i] - m)
+    return [{"k": k, "due_t": k * step, "latency_t": {"min": min(v), "max": max(v)}}
+            for k, v in sorted(lat.items())]
 
 
 def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK_HZ,
@@ -308,7 +339,7 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
             period = max(2 * period, -(-longest * 5 // 4 // budget) * budget)
             # the same ROM but for its partial deadline, placed in the stretched period: the
             # law's full work, not a fallback to the safe set at the rate's deadline
-            fw_p = cached("axis", fw.rate_hz, period) if own_build else fw
+            fw_p = cached("axis", fw.rate_hz, period, fw.local_n) if own_build else fw
             run = _run_workload(fw_p, wl, s, period, *args)
             late += run.pop("late_deliveries")
             rec = run.pop("recorded", None)
@@ -321,6 +352,8 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
             fits = r["overruns"] == 0 and r["ticks_overrun"] == 0 and not r["safe"] \
                 and worst <= budget
             entry = {"axis": n, "busy_t": busy_summary(a["busy"]),
+                     "period_busy_t": busy_summary(a["period_busy"]),
+                     "corrections": a["corrections"],
                      "tick_end_t": max(a["ends"], default=0),
                      "utilization": worst / budget,
                      "fits": fits, "over_by_t": max(0, worst - budget),
@@ -348,6 +381,13 @@ def cycles(rate_hz: int, ticks: int, core: str = "z80", clock_hz: int = hw.CLOCK
                      for a in w[wl])
     with_cmd = max(a["busy_t"]["max"] for a in w["worst+command"])
     out["worst_busy_t"] = worst_busy
+    # the whole period's work (the tick, every interrupt of the local loop, command steps):
+    # what must stay within PERIOD_MARGIN of the period
+    per = {wl: max(a["period_busy_t"]["max"] for a in w[wl]) for wl in ("worst", "worst+command")}
+    out["period_busy_t"] = per
+    out["period_utilization"] = {wl: v / budget for wl, v in per.items()}
+    out["within_margin"] = all(v <= PERIOD_MARGIN * budget for v in per.values())
+    out["local_n"] = fw.local_n
     out["max_rate_hz"] = math.floor(clock_hz / worst_busy) if worst_busy else None
     out["worst_with_command_busy_t"] = with_cmd
     out["max_rate_hz_with_command"] = math.floor(clock_hz / with_cmd) if with_cmd else None
@@ -425,6 +465,19 @@ def format_cycles(r: dict) -> str:
         lines.append(f"  does not fit: the longest tick exceeds the {budget} T budget by "
                      f"{r['over_by_t']} T ({r['over_by_pct']:.1f} %); highest rate that fits: "
                      f"{r['highest_rate_hz']} Hz")
+    per, util = r["period_busy_t"], r["period_utilization"]
+    lines.append(f"  the busiest period (the tick, every interrupt, command steps): worst "
+                 f"{per['worst']} T ({100 * util['worst']:.1f} %), with a command "
+                 f"{per['worst+command']} T ({100 * util['worst+command']:.1f} %): "
+                 + ("within" if r["within_margin"] else "beyond")
+                 + f" {100 * PERIOD_MARGIN:.0f} % of the period")
+    if r["local_n"]:
+        lines.append(f"  local loop: {r['local_n']} corrections a tick; from each sample to its "
+                     f"DAC write (axis: min..max T)")
+        for a in r["workloads"]["worst+command"]:
+            lines.append(f"    axis {a['axis']}: " + ", ".join(
+                f"k{c['k']} at {c['due_t']} T: {c['latency_t']['min']}..{c['latency_t']['max']}"
+                for c in a["corrections"]))
     if "command_gap_t" in r:
         if r["command_step_fits"]:
             verdict = "one starts after the longest tick"

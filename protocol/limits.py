@@ -21,6 +21,17 @@ cycles` fits its period, a whole parameter set arriving inside a tick included (
 40 000). 70 Hz fits the worst tick with a command frame (26 561 T of 28 571) but not a whole
 set, and leaves the command steps less of the period (docs/fixed-point.md)."""
 
+LOCAL_N_BY_RATE = {25: 8}
+"""The design a build rate gets unless told otherwise: corrections per tick of the fast local
+loop (firmware/local.asm; 0 for a rate not listed). At 25 Hz, eight a tick (a 200 Hz loop)
+fit the period with the whole law (docs/fixed-point.md)."""
+
+
+def local_n_for(rate_hz: float) -> int:
+    """The local loop's corrections per tick of the default design at ``rate_hz``."""
+    return LOCAL_N_BY_RATE.get(int(rate_hz), 0)
+
+
 K_MAX = 1000.0
 """N/m: the stiffest K the fixed-point law represents within its error bound, as a bound on
 each row's sum of |k_ij| (the arithmetic domain; what a rate holds stably may be less:

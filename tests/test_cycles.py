@@ -204,10 +204,13 @@ def test_report_at_a_rate_that_does_not_fit(at_100):
             assert a["ticks_overrun"] > 0 or a["safe_at_rate"]
 
 
-def test_the_same_rom_gives_the_same_ticks_whether_its_rate_fits_or_not(at_25):
+def test_the_same_rom_gives_the_same_ticks_whether_its_rate_fits_or_not():
     # The 25 Hz ROM relabelled 100 Hz: the ticks do not fit, are measured stretched, and are
     # the 25 Hz ticks but for where the heartbeat lands (a quarter instead of half a period in).
-    r = fixedpoint.cycles(100, 4, fw=dataclasses.replace(FW, rate_hz=100))
+    # The ROM without the local loop: the loop's samples are scheduled in its own period.
+    whole = cached("axis", 25, local_n=0)
+    at_25 = fixedpoint.cycles(25, 4, fw=whole)
+    r = fixedpoint.cycles(100, 4, fw=dataclasses.replace(whole, rate_hz=100, local_n=0))
     assert not r["fits"]
     for wl in ("worst", "idle"):
         for a, b in zip(r["workloads"][wl], at_25["workloads"][wl], strict=True):

@@ -15,8 +15,8 @@ from impctl.firmware.safety import FLAG_ARM
 from impctl.host.fixedpoint import float_counts
 from impctl.protocol.codec import Encoder
 
-FW = cached("axis", 25)
-C = golden.AxisConstants(rate_hz=25)
+FW = cached("axis", 25, local_n=0)  # the full law alone (tests/test_local.py: with the loop,
+C = golden.AxisConstants(rate_hz=25, local_n=0)  # whose corrections move the rate limit's prev)
 s16 = st.integers(-32768, 32767)
 s32 = st.integers(-(2**31), 2**31 - 1)
 

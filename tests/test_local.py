@@ -70,8 +70,9 @@ def test_a_correction_equals_golden(boards, design, axis, base, q, near, window,
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.booleans(), st.sampled_from(DESIGNS))
 def test_the_full_law_leaves_the_golden_coefficients(ticking, seed, edge, design):
-    """A whole tick of the local-loop build: its command, its base and the coefficients kc and
-    bc it leaves the loop are golden's (valley with its linear mask, damping, lever²)."""
+    """A whole tick of the local-loop build: its base and the coefficients kc and bc it leaves
+    the loop are golden's (valley with its linear mask, damping, lever²). (Its write's limits
+    run against the last correction's write: tests/test_law.py holds them, the same code.)"""
     import numpy as np
     from impctl.firmware import domain
 
@@ -83,7 +84,7 @@ def test_the_full_law_leaves_the_golden_coefficients(ticking, seed, edge, design
         h = ticking[rate, n, axis]
         h.tick(s.inp, s.params, {k: counts[k - 1] for k in (1, 2, 3) if k != axis})
         tr, g = h.trace(), golden.tick(axis, s.inp, s.params, c)
-        assert (tr.base, tr.kc, tr.bc, tr.counts) == (g.base, g.kc, g.bc, g.counts)
+        assert (tr.base, tr.kc, tr.bc) == (g.base, g.kc, g.bc)
 
 
 @pytest.mark.parametrize("local_n, held", [(8, True), (0, False)])

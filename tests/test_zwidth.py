@@ -137,13 +137,14 @@ def test_run_takes_stiffness_and_damping(capsys) -> None:
 
 def test_encoder_validates_at_its_rate() -> None:
     """The supervisor's encoder holds a command to the limits of the rate its axes run at:
-    what the rig holds at the default rate and not at 25 Hz is refused for 25 Hz axes."""
+    what the rig holds at 25 Hz with its local loop and not at the default rate's whole law
+    is refused for axes at the default rate."""
     slow = domain.render_limits(25)
-    assert slow.k_max < LIM.k_max
-    cmd = zwidth.trial_scenario(LIM.k_max, LIM.b_min, "free").command
-    assert len(Encoder(rate_hz=DEFAULT_RATE_HZ).command(cmd)) == 11
-    with pytest.raises(CommandError, match="at 25 Hz"):
-        Encoder(rate_hz=25).command(cmd)
+    assert slow.k_max > LIM.k_max and slow.b_max > LIM.b_max
+    cmd = zwidth.trial_scenario(slow.k_max, slow.b_max, "free").command
+    assert len(Encoder(rate_hz=25).command(cmd)) == 11
+    with pytest.raises(CommandError, match=f"at {DEFAULT_RATE_HZ} Hz"):
+        Encoder(rate_hz=DEFAULT_RATE_HZ).command(cmd)
 
 
 def test_new_limits_name_the_scenarios_they_would_refuse() -> None:

@@ -2,7 +2,8 @@
 ; jumpers (1 = azimuth, 2 = elevation, 3 = extension). This file is the map: the shared
 ; macros and constants, then the sources by concern, in ROM order.
 ;
-; Every timer tick: sample the encoder, broadcast JOINT_STATE_<node>, wait (bounded) for the
+; Every timer tick: take the encoder's sample (local.asm's interrupt takes it at the edge),
+; broadcast JOINT_STATE_<node>, wait (bounded) for the
 ; other axes' JOINT_STATE frames of the same tick and take their positions (the freshest ones,
 ; with their age in ticks: a silent axis leaves its last state), run the impedance
 ; law (law.asm) on the parameter set in use, write the DAC, kick the watchdog, mark the tick

@@ -221,15 +221,15 @@ class AxisConstants:
         return {1: 12, 2: 13, 3: 14}[axis]
 
 
-LOCAL_NS = (0, 1, 2, 4, 8)
+LOCAL_N_CHOICES = (0, 1, 2, 4, 8)
 """Corrections per tick the local loop can make: N dw must be a shift of dw."""
 
 
 def constants_for_include(c: AxisConstants) -> dict[str, int]:
     if not 0 < c.cw_q < 32768 or not 0 < c.cr_q < 32768:
         raise ValueError(f"control rate {c.rate_hz} Hz is out of the firmware's range")
-    if c.local_n not in LOCAL_NS:
-        raise ValueError(f"{c.local_n} local corrections a tick: choose from {LOCAL_NS}")
+    if c.local_n not in LOCAL_N_CHOICES:
+        raise ValueError(f"{c.local_n} local corrections a tick: choose from {LOCAL_N_CHOICES}")
     return {
         "RATE_HZ": c.rate_hz, "H_Q29_LO": c.h_q29 & 0xFFFF, "H_Q29_HI": c.h_q29 >> 16,
         "CW_Q": c.cw_q, "CR_Q": c.cr_q, "GMS_Q": c.gms_q, "GP0_Q": c.gp0_q,

@@ -1,6 +1,6 @@
 ; tick.asm -- one control tick, from the encoder sample to the DAC write.
 ;
-; Sample the own encoder, broadcast JOINT_STATE, adopt a committed set if the heartbeat said
+; Take the own encoder's sample, broadcast JOINT_STATE, adopt a committed set if the heartbeat said
 ; so, the own joint's part of the law, wait (bounded) for the other axes' states, the safety
 ; checks (safety.asm), X = L(q), this axis's share of F broadcast as PARTIAL (partials.asm),
 ; the others' shares (bounded wait to PART_DEADLINE), the sum, the projection, damping

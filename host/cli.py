@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import re
 import sys
@@ -248,10 +249,30 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
     if (args.field_every != 1 or args.latency) and (args.engine != "float" or args.grid):
         raise UsageError("--field-every and --latency shape the float law of a new "
                          "measurement: use --engine float, without --grid")
+    local = _local_design(args)
+    k_shape = (1.0, 1.0, 1.0)
+    if args.k_shape is not None:
+        k_shape = tuple(parse_floats(args.k_shape, "--k-shape", 3))
+        if min(k_shape) <= 0:
+            raise UsageError("--k-shape: each factor must be > 0")
+    cases = zwidth.CASES
+    if args.cases is not None:
+        cases = tuple(c.strip() for c in args.cases.split(","))
+        bad = [c for c in cases if c not in zwidth.ALL_CASES]
+        if bad or len(set(cases)) != len(cases):
+            raise UsageError(f"--cases: choose distinct cases of {', '.join(zwidth.ALL_CASES)},"
+                             f" got {args.cases!r}")
+    if (args.k_shape or args.cases or args.only_rate) and (args.engine != "float" or args.grid):
+        raise UsageError("--k-shape, --cases and --only-rate shape the float trials of a new "
+                         "measurement: use --engine float, without --grid")
+    if local is not None and args.field_every != 1:
+        raise UsageError("--local: the two-rate law's full law is the whole law; drop "
+                         "--field-every")
     old = zwidth.load_grid(Path(args.grid)) if args.grid else None
     r = zwidth.measure(args.rate, args.engine, ks, bs, core=args.core, workers=args.workers,
                        scheduler=args.scheduler, progress=_progress("zwidth"), trials=old,
-                       field_every=args.field_every, latency=args.latency)
+                       field_every=args.field_every, latency=args.latency, local=local,
+                       k_shape=k_shape, cases=cases, only_rate=args.only_rate)
     trials = r.pop("trials")
     r["files"] = [str(p) for p in zwidth.write(trials, _out_dir(args.out))] if args.out else []
     if args.write_limits:
@@ -268,6 +289,52 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
     r["trials"] = [asdict(t) for t in trials] if args.json else len(trials)
     print(json.dumps(r, indent=2) if args.json else zwidth.format_report(r))
     return 0
+
+
+def _local_design(args: argparse.Namespace):
+    """zwidth's two-rate design from --local and --local-*, or None; a bad flag named."""
+    from impctl.reference.locallaw import TERMS, LocalDesign
+
+    given = [f"--{n.replace('_', '-')}" for n in ("local_at", "local_write", "local_window_bits",
+                                                 "local_offset_bits", "local_terms",
+                                                 "local_velocity", "local_base",
+                                                 "local_rate_limit")
+             if getattr(args, n) is not None]
+    if args.local is None and args.local_at is None:
+        if given:
+            raise UsageError(f"{given[0]} shapes the two-rate law: give --local N or --local-at")
+        return None
+    if args.engine != "float" or args.grid:
+        raise UsageError("--local measures the two-rate float law: use --engine float, "
+                         "without --grid")
+    kw: dict = {}
+    if args.local_at is not None:
+        at = parse_floats(args.local_at, "--local-at")
+        if args.local is not None and args.local != len(at):
+            raise UsageError(f"--local {args.local} and --local-at's {len(at)} fractions differ")
+        if any(not 0 <= a < 1 for a in at) or any(b <= a for a, b in itertools.pairwise(at)):
+            raise UsageError(f"--local-at: fractions ascending in [0, 1), got {args.local_at!r}")
+        kw["at"] = tuple(at)
+    else:
+        kw["at"] = tuple(k / args.local for k in range(args.local))
+    if args.local_terms is not None:
+        terms = tuple(t.strip() for t in args.local_terms.split(",") if t.strip())
+        bad = [t for t in terms if t not in TERMS]
+        if bad or not terms:
+            raise UsageError(f"--local-terms: choose from {', '.join(TERMS)}, got "
+                             f"{args.local_terms!r}")
+        kw["terms"] = terms
+    if args.local_rate_limit is not None:
+        lim = parse_floats(args.local_rate_limit, "--local-rate-limit")
+        if len(lim) not in (1, 3) or min(lim) <= 0:
+            raise UsageError("--local-rate-limit: one value or three, each > 0 (N·m per write)")
+        kw["rate_limit"] = tuple(lim * 3 if len(lim) == 1 else lim)
+    for flag, name in (("local_write", "write"), ("local_window_bits", "window_bits"),
+                       ("local_offset_bits", "offset_bits"), ("local_velocity", "velocity"),
+                       ("local_base", "base")):
+        if getattr(args, flag) is not None:
+            kw[name] = getattr(args, flag)
+    return LocalDesign(**kw)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -583,6 +650,41 @@ def build_parser() -> argparse.ArgumentParser:
     zw.add_argument("--latency", type=within(float, "--latency", 0, 1), default=0.0,
                     metavar="FRACTION", help="float engine: each new torque takes effect "
                     "this fraction of the period after its sample (a board's DAC write)")
+    zw.add_argument("--local", type=within(int, "--local", 0, 64), default=None, metavar="N",
+                    help="float engine: the two-rate law, N local corrections per tick on "
+                    "every axis at the fractions k/N of the period (0: the law alone, its "
+                    "encoders quantised and sampled within the tick)")
+    zw.add_argument("--local-at", default=None, metavar="F1,F2,...",
+                    help="with --local: the corrections' sample times instead, fractions of "
+                    "the period ascending in [0, 1)")
+    zw.add_argument("--local-write", type=within(float, "--local-write", 0, 1), default=None,
+                    metavar="FRACTION", help="with --local: each correction's write, this "
+                    "fraction of the period after its sample (default 0.05)")
+    zw.add_argument("--local-window-bits", type=int, choices=[8, 16], default=None,
+                    help="with --local: the velocity window's encoder difference saturates "
+                    "at ±127 (8) or ±32767 counts (16, the default)")
+    zw.add_argument("--local-offset-bits", type=int, choices=[8, 16], default=None,
+                    help="with --local: the offset from the base sample likewise")
+    zw.add_argument("--local-terms", default=None, metavar="TERM,...",
+                    help="with --local: the local model's terms, of stiffness, damping, hill "
+                    "(default all three)")
+    zw.add_argument("--local-velocity", choices=["window", "tick"], default=None,
+                    help="with --local: the velocity since the previous sample over its "
+                    "window (default), or since the tick's own sample (issue 25's script)")
+    zw.add_argument("--local-base", choices=["written", "law"], default=None,
+                    help="with --local: a correction corrects the full law's torque as "
+                    "written, its limits applied (default), or before them")
+    zw.add_argument("--local-rate-limit", default=None, metavar="T[,T,T]",
+                    help="with --local: the largest change of torque per write (N·m, N·m, "
+                    "N: one value or one per axis)")
+    zw.add_argument("--k-shape", default=None, metavar="A,B,C",
+                    help="float engine: anisotropic trials, K = k·diag(A, B, C)")
+    zw.add_argument("--cases", default=None, metavar="CASE,...",
+                    help="the trial cases, of free, wall, hill (free space with a hill of "
+                    "half the valley's stiffness on X0); default free,wall")
+    zw.add_argument("--only-rate", action="store_true",
+                    help="float engine: measure --rate alone (no lower rate, no "
+                    "continuous-time reference)")
     zw.add_argument("--k", default=None, help="stiffness grid, N/m (comma-separated)")
     zw.add_argument("--b", default=None, help="damping grid, N·s/m (comma-separated)")
     zw.add_argument("--core", choices=CORES, default="z80")

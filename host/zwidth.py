@@ -20,7 +20,14 @@ The float engine also measures designs no firmware runs yet (issue 10's options)
 ``latency`` (the fraction of the period at which each new torque takes effect, as a board's
 DAC write does: `impctl cycles`' worst tick over the period) and with ``field_every`` > 1 the
 multi-rate law (:class:`impctl.reference.multirate.FieldEvery`: the force field from every
-n-th tick's state, a tick late; damping and projection every tick).
+n-th tick's state, a tick late; damping and projection every tick), and with ``local`` the
+two-rate law (:mod:`impctl.reference.locallaw`: the full law at the rate and a local loop on
+every axis, corrections at fractions of the period from the law's own local derivative), its
+encoders the boards' (:data:`ENCODER_LSB`) and its trajectory recorded every plant step
+(:data:`RECORD_S`) so that a ringing between ticks is seen. ``k_shape`` makes the trials'
+stiffness anisotropic (K = k·diag(k_shape)); the case ``hill`` is free space with a hill of
+half the valley's stiffness centred on X0 (its gradient is what the local model's hill term
+carries).
 """
 
 from __future__ import annotations
@@ -28,13 +35,16 @@ from __future__ import annotations
 import csv
 import json
 import math
-from dataclasses import asdict, dataclass
+import textwrap
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 from impctl.firmware import domain, formats
 from impctl.reference import closedloop
 from impctl.reference.command import ImpedanceCommand, isotropic
+from impctl.reference.impedance import OBSTACLE_PEAK_RATIO, Obstacle
+from impctl.reference.locallaw import LocalDesign, LocalLaw, run_local
 from impctl.reference.multirate import FieldEvery
 from impctl.reference.plant import Wall
 from impctl.reference.scenarios import Scenario
@@ -42,6 +52,8 @@ from impctl.reference.scenarios import Scenario
 from . import campaign
 
 CASES = ("free", "wall")
+ALL_CASES = (*CASES, "hill")
+CASE_NAMES = {"free": "free space", "wall": "on the wall", "hill": "on a hill (free space)"}
 DURATION_S = 2.0
 SETTLE_WINDOW_S = 0.5
 AMPLITUDE_M = 0.5e-3
@@ -51,20 +63,37 @@ K_GRID = (0.0, 100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 800.0, 1000.0, 1250.0, 
 B_GRID = (0.0, 5.0, 10.0, 20.0, 30.0, 40.0, 60.0, 80.0, 100.0, 130.0)
 STEP_M = 0.02
 WALL_X = 0.80
+HILL_RADIUS_M = 0.10
+"""The hill case's hill: its radius, centred on X0, its gain half the valley's softest K."""
+ENCODER_LSB = tuple(formats.FORMATS[n].scale for n in ("theta", "phi", "r"))
+"""The boards' encoder counts (rad, rad, m), for the two-rate law's encoder model."""
+RECORD_S = 0.5e-3
+"""The two-rate law's trials record the trajectory this often (the plant's step)."""
 
 
-def trial_scenario(k: float, b: float, case: str) -> Scenario:
-    """The trial of isotropic stiffness ``k`` (N/m) and damping ``b`` (N·s/m)."""
-    if case == "free":
+def trial_scenario(k: float, b: float, case: str,
+                   k_shape: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> Scenario:
+    """The trial of stiffness ``k`` (N/m; K = k·diag(``k_shape``), isotropic by default) and
+    isotropic damping ``b`` (N·s/m)."""
+    obstacles: tuple[Obstacle, ...] = ()
+    if case in ("free", "hill"):
         start = np.array([0.70, 0.0, 0.80])
         x0, wall = start + STEP_M * np.array([1.0, 1.0, -1.0]), None
+        if case == "hill":  # gain = 6·peak/(ratio·R): half the softest K
+            gain = 0.5 * k * min(k_shape)
+            peak = gain * OBSTACLE_PEAK_RATIO * HILL_RADIUS_M / 6.0
+            obstacles = (Obstacle(x0.copy(), HILL_RADIUS_M, peak),)
     elif case == "wall":
         wall = Wall(point=np.array([WALL_X, 0.0, 0.0]), normal=np.array([-1.0, 0.0, 0.0]))
         start = np.array([WALL_X - STEP_M, 0.0, 0.70])
         x0 = np.array([WALL_X + STEP_M, 0.0, 0.70])
     else:
-        raise ValueError(f"case {case!r}: choose from {', '.join(CASES)}")
-    cmd = ImpedanceCommand(x0=x0, k=isotropic(k), b=isotropic(b), error_limit=0.1)
+        raise ValueError(f"case {case!r}: choose from {', '.join(ALL_CASES)}")
+    # the error clamp: 0.1 m, or what the stiffest row may pull (limits.KE_MAX) — beyond the
+    # trial's 0.02 m step even at 8 000 N/m, so it never clamps the trial's own motion
+    elim = min(0.1, domain.KE_MAX / max(k * max(k_shape), 1e-9))
+    cmd = ImpedanceCommand(x0=x0, k=k * np.diag(np.asarray(k_shape, float)), b=isotropic(b),
+                           error_limit=elim, obstacles=obstacles)
     return Scenario(f"zwidth-{case}", start, cmd, duration_s=DURATION_S, wall=wall)
 
 
@@ -87,6 +116,18 @@ class Trial:
     """Float: the force field formed every this many ticks, a tick late (1: the whole law)."""
     latency: float = 0.0
     """Float: the fraction of the period at which each new torque takes effect."""
+    local: str = ""
+    """Float: the two-rate law's design (:meth:`LocalDesign.label`; "": none)."""
+    k_shape: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """K = k·diag(k_shape)."""
+    window_max: int = 0
+    """Two-rate law: the largest |Δq| of a velocity window, encoder counts (any axis)."""
+    window_saturated: int = 0
+    """Two-rate law: the samples whose window's Δq saturated."""
+    offset_max: int = 0
+    """Two-rate law: the largest |q − q_base| a correction saw, encoder counts."""
+    offset_saturated: int = 0
+    """Two-rate law: the samples whose offset saturated."""
 
 
 def oscillation(x: np.ndarray) -> float:
@@ -118,7 +159,8 @@ def held(t: Trial, sc: Scenario, traj: closedloop.Trajectory) -> Trial:
         force = np.array([np.linalg.norm(f) for f in traj.contact_force])
         tail = force[-len(last):]
         depth = np.array([sc.wall.penetration(v) for v in last])
-        want = t.k * (sc.wall.penetration(x0) - depth)
+        n = np.asarray(sc.wall.normal, float)
+        want = float(n @ np.asarray(sc.command.k, float) @ n) * (sc.wall.penetration(x0) - depth)
         t.force_error = float(np.max(np.abs(tail - want)) / max(float(np.max(want)), 1e-9)) \
             if t.k > 0 else None
         ok = ok and (t.k == 0.0 or bool(np.all(tail > 0)))
@@ -127,16 +169,34 @@ def held(t: Trial, sc: Scenario, traj: closedloop.Trajectory) -> Trial:
 
 
 def run_trial(engine: str, rate_hz: float, case: str, k: float, b: float,
-              core: str = "z80", field_every: int = 1, latency: float = 0.0) -> Trial:
-    """One trial on ``engine`` (``rig``, ``float`` or ``continuous``); ``field_every`` and
-    ``latency`` shape the float engine's law (the module's docstring), nothing else."""
-    sc = trial_scenario(k, b, case)
-    if engine != "float" and (field_every != 1 or latency != 0.0):
-        raise ValueError(f"engine {engine!r}: field_every and latency shape the float law "
-                         "only (the rig runs its firmware, the continuous law is ideal)")
-    t = Trial(engine, rate_hz, case, k, b, field_every=field_every, latency=latency)
+              core: str = "z80", field_every: int = 1, latency: float = 0.0,
+              local: LocalDesign | None = None,
+              k_shape: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> Trial:
+    """One trial on ``engine`` (``rig``, ``float`` or ``continuous``); ``field_every``,
+    ``latency`` and ``local`` shape the float engine's law (the module's docstring), nothing
+    else; ``k_shape`` the float and continuous trials' stiffness."""
+    sc = trial_scenario(k, b, case, k_shape)
+    if engine != "float" and (field_every != 1 or latency != 0.0 or local is not None):
+        raise ValueError(f"engine {engine!r}: field_every, latency and local shape the float "
+                         "law only (the rig runs its firmware, the continuous law is ideal)")
+    if local is not None and field_every != 1:
+        raise ValueError("local: the two-rate law's full law is the whole law (field_every 1)")
+    if engine == "rig" and tuple(k_shape) != (1.0, 1.0, 1.0):
+        raise ValueError("k_shape: the rig's trials are isotropic (its K is written as k)")
+    t = Trial(engine, rate_hz, case, k, b, field_every=field_every, latency=latency,
+              k_shape=tuple(k_shape))
     if engine == "continuous":
         traj = closedloop.run_float(sc, rate_hz=CONTINUOUS_HZ)
+    elif engine == "float" and local is not None:
+        if local.encoder_lsb is None:
+            local = replace(local, encoder_lsb=ENCODER_LSB)
+        law = LocalLaw(local)
+        traj = run_local(sc, law, rate_hz, latency,
+                         records_per_tick=max(1, round(1.0 / (rate_hz * RECORD_S))))
+        t.local = local.label()
+        t.window_max, t.offset_max = max(law.stats["window_max"]), max(law.stats["offset_max"])
+        t.window_saturated = law.stats["window_saturated"]
+        t.offset_saturated = law.stats["offset_saturated"]
     elif engine == "float":
         law = FieldEvery(field_every, 1) if field_every > 1 else None
         traj = closedloop.run_float(sc, rate_hz=rate_hz, differenced_rates=True,
@@ -153,8 +213,6 @@ def _rig_trial(sc: Scenario, t: Trial, rate_hz: int, core: str) -> closedloop.Tr
     any command does; outside it, it goes with no stiffness and the smallest accepted damping,
     and at the start of the first period its set, in every board's RAM, gets the trial's K and
     b (the same bytes on every board, so that their shares still add up)."""
-    from dataclasses import replace
-
     from impctl.firmware.golden import ParamSet
     from impctl.protocol.codec import CommandError, validate
 
@@ -193,11 +251,14 @@ def _run(args: tuple) -> Trial:
 def grid(engines: tuple[str, ...], rates: tuple[float, ...], ks=K_GRID, bs=B_GRID,
          cases=CASES, core: str = "z80", workers: int | None = None,
          scheduler: str | None = None, progress=None, field_every: int = 1,
-         latency: float = 0.0) -> list[Trial]:
+         latency: float = 0.0, local: LocalDesign | None = None,
+         k_shape: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> list[Trial]:
     """Every trial of the grid, on every core (a process per worker) or a Dask cluster;
-    ``field_every`` and ``latency`` for the float engine's trials."""
-    def law(e: str) -> tuple[int, float]:
-        return (field_every, latency) if e == "float" else (1, 0.0)
+    ``field_every``, ``latency`` and ``local`` for the float engine's trials, ``k_shape``
+    for all but the rig's."""
+    def law(e: str) -> tuple:
+        shape = (1.0, 1.0, 1.0) if e == "rig" else tuple(k_shape)
+        return (field_every, latency, local, shape) if e == "float" else (1, 0.0, None, shape)
 
     jobs = [(e, float(r), c, k, b, core, *law(e)) for e in engines
             for r in (rates if e != "continuous" else (CONTINUOUS_HZ,))
@@ -261,7 +322,12 @@ def summary(trials: list[Trial]) -> dict:
         out[f"{key[0]}@{key[1]:g}"] = {
             "engine": key[0], "rate_hz": key[1],
             "field_every": sub[0].field_every, "latency": sub[0].latency,
+            "local": sub[0].local, "k_shape": list(sub[0].k_shape),
+            "window_max": max(t.window_max for t in sub),
+            "window_saturated": sum(t.window_saturated for t in sub),
             "held": sum(t.held for t in sub), "trials": len(sub),
+            "cases": [c for c in ALL_CASES if any(t.case == c for t in sub)],
+            "held_b": {f"{k:g}": v for k, v in held_bands(sub).items()},
             "largest_box": None if box is None else asdict(box)}
     return out
 
@@ -288,10 +354,12 @@ def plot(trials: list[Trial], path: Path) -> Path:
     from .figures import save_with_legend  # (it puts matplotlib on the Agg backend)
 
     rates = sorted({t.rate_hz for t in trials if t.engine != "continuous"})
-    fig, axes = plt.subplots(len(CASES), len(rates), figsize=(4.2 * len(rates), 7.2),
+    cases = [c for c in ALL_CASES if any(t.case == c for t in trials)]
+    fig, axes = plt.subplots(len(cases), len(rates),
+                             figsize=(max(4.2 * len(rates), 9.0), 3.6 * len(cases)),
                              squeeze=False, sharex=True, sharey=True)
     for j, rate in enumerate(rates):
-        for i, case in enumerate(CASES):
+        for i, case in enumerate(cases):
             ax = axes[i, j]
             for engine, style in (("float", dict(s=260, marker="s", color="#c9dcef")),
                                   ("continuous", dict(s=120, marker="s", facecolors="none",
@@ -316,35 +384,74 @@ def plot(trials: list[Trial], path: Path) -> Path:
                 ax.add_patch(Rectangle(
                     (0, box.b_min), box.k_max, box.b_max - box.b_min, fill=False,
                     edgecolor="#2a7f3f", lw=1.5, ls="--", zorder=2))
-            ax.set_title(f"{rate:g} Hz, {'free space' if case == 'free' else 'on the wall'}",
-                         fontsize=10)
-            if i == len(CASES) - 1:
+            ax.set_title(f"{rate:g} Hz, {CASE_NAMES[case]}", fontsize=10)
+            if i == len(cases) - 1:
                 ax.set_xlabel("stiffness K (N/m)")
             if j == 0:
                 ax.set_ylabel("damping b (N·s/m)")
             ax.grid(alpha=0.3)
-    handles = [plt.Line2D([], [], marker="o", ls="", color="#2a7f3f", label="rig: held"),
-               plt.Line2D([], [], marker="x", ls="", color="#c44e52", label="rig: not held"),
-               plt.Line2D([], [], marker="s", ls="", color="#c9dcef", ms=12,
-                          label="float law at the rate: held" + _float_design(trials)),
-               plt.Line2D([], [], marker="s", ls="", mfc="none", mec="#7f7f7f", ms=9,
-                          label="float law, continuous time: held"),
-               plt.Line2D([], [], ls="--", color="#2a7f3f",
-                          label="rig: largest box held in both cases (accepted)")]
-    return save_with_legend(fig, handles, path, dpi=120, top=0.94)
+    design = _float_design(trials)
+    float_label = textwrap.fill("float law at the rate: held" + design, 60 if design else 200)
+    engines = {t.engine for t in trials}
+    handles = [(plt.Line2D([], [], marker="o", ls="", color="#2a7f3f", label="rig: held"),
+                "rig"),
+               (plt.Line2D([], [], marker="x", ls="", color="#c44e52", label="rig: not held"),
+                "rig"),
+               (plt.Line2D([], [], marker="s", ls="", color="#c9dcef", ms=12,
+                           label=float_label), "float"),
+               (plt.Line2D([], [], marker="s", ls="", mfc="none", mec="#7f7f7f", ms=9,
+                           label="float law, continuous time: held"), "continuous"),
+               (plt.Line2D([], [], ls="--", color="#2a7f3f",
+                           label="rig: largest box held in both cases (accepted)"), "rig")]
+    lines = float_label.count("\n")  # a wrapped design label wants a taller legend row
+    top = 0.94 - 0.14 * lines / fig.get_figheight()
+    return save_with_legend(fig, [h for h, e in handles if e in engines or e == "float"],
+                            path, dpi=120, top=top)
 
 
-def design_label(field_every: int, latency: float) -> str:
+def design_label(field_every: int, latency: float, local: str = "",
+                 k_shape: tuple[float, ...] = (1.0, 1.0, 1.0)) -> str:
     """The float engine's law in words, " (...)" ("" for the whole law with no latency)."""
     parts = [f"the field every {field_every} ticks, a tick late"] if field_every != 1 else []
     parts += [f"torque at {latency:g} of the period"] if latency else []
+    parts += [local] if local else []
+    if tuple(k_shape) != (1.0, 1.0, 1.0):
+        parts += ["K = k·diag(" + ", ".join(f"{v:g}" for v in k_shape) + ")"]
     return f" ({'; '.join(parts)})" if parts else ""
 
 
 def _float_design(trials: list[Trial]) -> str:
     """The float engine's law, for the plot's legend."""
     t = next((t for t in trials if t.engine == "float"), None)
-    return "" if t is None else design_label(t.field_every, t.latency)
+    return "" if t is None else design_label(t.field_every, t.latency, t.local, t.k_shape)
+
+
+def held_bands(trials: list[Trial]) -> dict[float, list[float]]:
+    """Over ``trials`` (one engine, one rate): for each stiffness the dampings held in every
+    case."""
+    ok: dict[tuple[float, float], bool] = {}
+    for t in trials:
+        ok[t.k, t.b] = ok.get((t.k, t.b), True) and t.held
+    return {k: [b for (kk, b), v in sorted(ok.items()) if kk == k and v]
+            for k in sorted({k for k, _ in ok})}
+
+
+def format_bands(bands: dict, bs: list[float]) -> str:
+    """``held_bands`` as "K 1000: b 20–130; K 5000: b 60–130; K 8000: none", each run of
+    the damping grid held in a row written as its ends."""
+    grid_b = sorted(bs)
+    out = []
+    for k, held_b in bands.items():
+        runs: list[list[float]] = []
+        for b in grid_b:
+            if b in held_b:
+                if runs and grid_b.index(b) == grid_b.index(runs[-1][-1]) + 1:
+                    runs[-1].append(b)
+                else:
+                    runs.append([b])
+        text = ", ".join(f"{r[0]:g}" if len(r) == 1 else f"{r[0]:g}–{r[-1]:g}" for r in runs)
+        out.append(f"K {float(k):g}: {('b ' + text) if runs else 'none'}")
+    return "; ".join(out)
 
 
 STANDARD_RATES = (25, 50, 100)
@@ -358,26 +465,38 @@ def rates_up_to(rate_hz: int) -> tuple[int, ...]:
 def measure(rate_hz: int, engine: str = "rig", ks=K_GRID, bs=B_GRID, core: str = "z80",
             workers: int | None = None, progress=None,
             trials: list[Trial] | None = None, scheduler: str | None = None,
-            field_every: int = 1, latency: float = 0.0) -> dict:
+            field_every: int = 1, latency: float = 0.0, local: LocalDesign | None = None,
+            k_shape: tuple[float, float, float] = (1.0, 1.0, 1.0), cases=CASES,
+            only_rate: bool = False) -> dict:
     """The Z-width at every rate up to ``rate_hz``: the float law at each rate (shaped by
-    ``field_every`` and ``latency``) and in continuous time, and with ``engine="rig"`` the rig
-    too (or the report of ``trials`` measured before). Returns the report (its ``trials`` are
-    :class:`Trial` objects)."""
+    ``field_every``, ``latency`` and ``local``) and in continuous time, and with
+    ``engine="rig"`` the rig too (or the report of ``trials`` measured before); ``only_rate``:
+    the float law at ``rate_hz`` alone (a design's own row: no lower rate, no continuous
+    reference). Returns the report (its ``trials`` are :class:`Trial` objects)."""
     engines = ("float", "continuous") + (("rig",) if engine == "rig" else ())
     rates = rates_up_to(rate_hz)
+    if only_rate:
+        if engine != "float":
+            raise ValueError("only_rate measures the float law alone: engine float")
+        engines, rates = ("float",), (int(rate_hz),)
+    label = "" if local is None else local.label()
     if trials is None:
-        trials = grid(engines, rates, ks, bs, core=core, workers=workers, scheduler=scheduler,
-                      progress=progress, field_every=field_every, latency=latency)
+        trials = grid(engines, rates, ks, bs, cases, core=core, workers=workers,
+                      scheduler=scheduler, progress=progress, field_every=field_every,
+                      latency=latency, local=local, k_shape=k_shape)
     else:
         ks, bs = sorted({t.k for t in trials}), sorted({t.b for t in trials})
         first = next((t for t in trials if t.engine == "float"), None)
         if first is not None:
             field_every, latency = first.field_every, first.latency
+            label, k_shape = first.local, tuple(first.k_shape)
     return {"rates_hz": list(rates), "engines": list(engines), "k_grid": list(ks),
             "b_grid": list(bs), "criteria": {"settle_window_s": SETTLE_WINDOW_S,
                                              "amplitude_m": AMPLITUDE_M,
                                              "float_latency": latency,
                                              "float_field_every": field_every,
+                                             "float_local": label,
+                                             "k_shape": list(k_shape),
                                              "continuous_hz": CONTINUOUS_HZ},
             "summary": summary(trials), "trials": trials}
 
@@ -436,17 +555,25 @@ def load_grid(path: Path) -> list[Trial]:
 
 
 def format_report(r: dict) -> str:
-    lines = [f"impctl zwidth: held impedances (K 0–{max(r['k_grid']):g} N/m × b "
-             f"0–{max(r['b_grid']):g} N·s/m, free space and on the wall)"]
+    cases = sorted({c for e in r["summary"].values() for c in e.get("cases", CASES)},
+                   key=ALL_CASES.index)
+    lines = [f"impctl zwidth: held impedances (K {min(r['k_grid']):g}–{max(r['k_grid']):g} N/m"
+             f" × b {min(r['b_grid']):g}–{max(r['b_grid']):g} N·s/m, held in every case: "
+             f"{', '.join(CASE_NAMES[c] for c in cases)})"]
     for e in r["summary"].values():
         box = e["largest_box"]
         where = "none held" if box is None else (
             f"K ≤ {box['k_max']:g} N/m with b {box['b_min']:g}–{box['b_max']:g} N·s/m"
             + (f" ({box['k_fail']:g} N/m not held)" if box.get("k_fail") else ""))
-        law = design_label(e.get("field_every", 1), e.get("latency", 0.0)) \
-            if e["engine"] == "float" else ""
+        law = design_label(e.get("field_every", 1), e.get("latency", 0.0), e.get("local", ""),
+                           e.get("k_shape", (1.0, 1.0, 1.0))) if e["engine"] == "float" else ""
         lines.append(f"  {e['engine']:>10s} {e['rate_hz']:6g} Hz: {e['held']:3d}/{e['trials']}"
                      f" held; largest held box {where}{law}")
+        if "held_b" in e:
+            lines.append("  " + " " * 20 + format_bands(e["held_b"], r["b_grid"]))
+        if e.get("local"):
+            lines.append("  " + " " * 20 + f"velocity windows: |Δq| up to {e['window_max']} "
+                         f"counts, {e['window_saturated']} samples saturated")
     for f in r.get("files", []):
         lines.append(f"  wrote {f}")
     return "\n".join(lines)

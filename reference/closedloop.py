@@ -122,6 +122,31 @@ def summarize(scenario: Scenario, traj: Trajectory, tolerance_m: float = 0.005) 
     )
 
 
+@dataclass
+class CommandSchedule:
+    """The command in effect at each tick of a run: the scenario's own (its equilibrium
+    moves, the hill over the invader as sensed every 1/sense_rate s) unless ``commands``
+    gives one for that tick (see :func:`run_float`)."""
+
+    scenario: Scenario
+    rate_hz: float
+    commands: Sequence[ImpedanceCommand | None] | None = None
+    sensed: Array | None = None
+
+    def at(self, k: int) -> tuple[ImpedanceCommand, Array | None]:
+        """Tick ``k``'s command and the invader's position at its start (None: none)."""
+        t = k * (1.0 / self.rate_hz)  # as the run's dt gives it, to the bit
+        inv = self.scenario.invader.position(t) if self.scenario.invader is not None else None
+        sense_every = max(1, round(self.rate_hz / self.scenario.sense_rate_hz))
+        if inv is not None and k % sense_every == 0:
+            self.sensed = inv
+        command = self.scenario.command_for(t, self.sensed)
+        if self.commands is not None and k < len(self.commands) and \
+                self.commands[k] is not None:
+            command = self.commands[k]
+        return command, inv
+
+
 def _advance_on(plant: Plant, tau: Array, start: float, end: float, dt: float,
                 grid: Sequence[tuple[float, float]] | None) -> None:
     """Integrate ``plant`` from fraction ``start`` to ``end`` of a period of ``dt`` s with
@@ -171,20 +196,14 @@ def run_float(
     plant = Plant(arm=arm, wall=scenario.wall, step_s=step_s, q=joints_for(scenario.start, arm))
     dt = 1.0 / rate_hz
     ticks = round(duration * rate_hz)
-    sense_every = max(1, round(rate_hz / scenario.sense_rate_hz))
-    sensed = None
+    schedule = CommandSchedule(scenario, rate_hz, commands)
     traj = Trajectory()
     tau_held = np.zeros(3) if tau0 is None else np.array(tau0, float)
     q_prev = plant.q.copy()
     ideal = np.isscalar(latency) and latency == 0.0
     for k in range(ticks):
         t = k * dt
-        inv = scenario.invader.position(t) if scenario.invader is not None else None
-        if inv is not None and k % sense_every == 0:
-            sensed = inv
-        command = scenario.command_for(t, sensed)
-        if commands is not None and k < len(commands) and commands[k] is not None:
-            command = commands[k]
+        command, inv = schedule.at(k)
         qd_seen = plant.qd
         if differenced_rates:
             qd_seen = (plant.q - q_prev) / dt if k else np.zeros(3)

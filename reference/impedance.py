@@ -44,6 +44,18 @@ class Stiffness:
     def force(self, x: Array, v: Array) -> Array:
         return np.asarray(self.k, float) @ self.error(x)
 
+    def unclamped(self, x: Array) -> Array:
+        """1.0 for each component of X0 − X inside the clamp, 0.0 for a clamped one (flat)."""
+        e = np.asarray(self.x0, float) - x
+        if self.error_limit is None:
+            return np.ones(3)
+        return (np.abs(e) < self.error_limit).astype(float)
+
+    def gradient(self, x: Array) -> Array:
+        """∂F/∂X = −K M, N/m: M masks the clamped components of the error (a clamped
+        component's force does not change with X)."""
+        return -np.asarray(self.k, float) * self.unclamped(x)
+
     def potential(self, x: Array) -> float:
         """Potential energy, J (defined for linear K, or a clamped K that is diagonal)."""
         k = np.asarray(self.k, float)
@@ -101,6 +113,16 @@ class Obstacle:
         if u >= 1.0:
             return np.zeros(3)
         return self.gain * (1.0 - u) ** 2 * d
+
+    def gradient(self, x: Array) -> Array:
+        """∂F/∂X = gain·((1 − u)² I − 4ι(1 − u) d dᵀ), N/m (ι = 1/R², zero outside): positive
+        near the centre, where the hill pushes harder the further out."""
+        d = x - np.asarray(self.centre, float)
+        iota = 1.0 / self.radius**2
+        u = float(d @ d) * iota
+        if u >= 1.0:
+            return np.zeros((3, 3))
+        return self.gain * ((1.0 - u) ** 2 * np.eye(3) - 4.0 * iota * (1.0 - u) * np.outer(d, d))
 
 
 @dataclass(frozen=True)

@@ -322,13 +322,107 @@ set_crc:
         ret
 
 ; ---------------------------------------------------------------------------------------------
-; row_limits -- does every row of |K| of a parameter set sum to at most LIM_K_ROW?
+; row_limits -- does every row of |K| of a parameter set sum to at most the staircase's limit
+;   at its damping (v_klim: stair_k, a step before), and the stiffest row times its error
+;   clamp below LIM_KE
+;   (the force the valley may pull: acceptance.rows_within_limits)?
 ;   The sums are unsigned 16-bit: a carry out of one is past any limit (a stiff K's rows of
 ;   three entries of up to 32768 counts can pass 65535).
 ;   in: IX -> parameter set;  out: Z yes, NZ no;  clobbers: AF, BC, DE, HL
 ;   T-states: about 700
 ; ---------------------------------------------------------------------------------------------
 row_limits:
+        ld hl, 0
+        ld (v_krow), hl
+        call row_sums
+        ret nz
+        ld hl, (v_krow)                 ; the stiffest row times the error clamp
+        ld e, (ix+P_ELIM)
+        ld d, (ix+P_ELIM+1)
+        call mul16s
+        ld a, d                         ; DE:HL < LIM_KE, the first product refused (both
+        cp LIM_KE_HI >> 8               ; >= 0: elim is inside its limits), byte by byte
+        jr nz, rl_ke
+        ld a, e
+        cp LIM_KE_HI & 0FFh
+        jr nz, rl_ke
+        ld a, h
+        cp LIM_KE_LO >> 8
+        jr nz, rl_ke
+        ld a, l
+        cp LIM_KE_LO & 0FFh
+rl_ke:
+        jr nc, rl_no                    ; not below
+        xor a
+        ret
+rl_no:
+        or 1
+        ret
+
+; stair_k -- v_klim = the row-sum limit of the staircase at the set's damping: the largest of
+;   the bands (LIM_S<i>_BLO .. LIM_S<i>_BHI, LIM_S<i>_K) holding b; 0 where none does.
+;   in: IX -> parameter set;  out: v_klim;  clobbers: AF, BC, DE, HL;  T-states: about 500
+stair_k:
+        ld hl, 0
+        ld (v_klim), hl
+        ld e, (ix+P_B)
+        ld d, (ix+P_B+1)                ; DE = b (>= 0: the record's limits)
+        ld hl, stair_tab
+        ld b, STAIR_STEPS
+sk_band:
+        push bc
+        ld c, (hl)
+        inc hl
+        ld b, (hl)
+        inc hl                          ; BC = b_lo
+        push hl
+        ld h, d
+        ld l, e
+        or a
+        sbc hl, bc                      ; b - b_lo
+        pop hl
+        ld c, (hl)
+        inc hl
+        ld b, (hl)
+        inc hl                          ; BC = b_hi
+        jr c, sk_skip                   ; b < b_lo
+        push hl
+        ld h, b
+        ld l, c
+        or a
+        sbc hl, de                      ; b_hi - b
+        pop hl
+        jr c, sk_skip                   ; b > b_hi
+        ld c, (hl)
+        inc hl
+        ld b, (hl)
+        inc hl                          ; BC = the band's limit
+        push hl
+        ld hl, (v_klim)
+        or a
+        sbc hl, bc
+        jr nc, sk_kept
+        ld (v_klim), bc
+sk_kept:
+        pop hl
+        jr sk_next
+sk_skip:
+        inc hl
+        inc hl
+sk_next:
+        pop bc
+        djnz sk_band
+        ret
+
+stair_tab:                              ; (b_lo, b_hi, row-sum limit) of each damping band
+        DW LIM_S0_BLO, LIM_S0_BHI, LIM_S0_K
+        DW LIM_S1_BLO, LIM_S1_BHI, LIM_S1_K
+        DW LIM_S2_BLO, LIM_S2_BHI, LIM_S2_K
+        DW LIM_S3_BLO, LIM_S3_BHI, LIM_S3_K
+
+; row_sums -- every row of |K| at most v_klim, the largest in v_krow (row_limits).
+;   in: IX -> parameter set;  out: Z all within;  clobbers: AF, BC, DE, HL
+row_sums:
         ld l, (ix+P_KO)
         ld h, (ix+P_KO+1)
         call abs16
@@ -369,10 +463,16 @@ row_limits:
         jr c, lim_out
         add hl, de                      ; row 3: |k13| + |k23| + |k33|
         jr c, lim_out
-rl_check:                               ; Z if HL <= LIM_K_ROW;  clobbers AF, HL
-        push de
+rl_check:                               ; Z if HL <= v_klim, and v_krow = the largest
+        push de                         ; row so far;  clobbers AF, HL
         ex de, hl
-        ld hl, LIM_K_ROW
+        ld hl, (v_krow)
+        or a
+        sbc hl, de
+        jr nc, rl_max
+        ld (v_krow), de
+rl_max:
+        ld hl, (v_klim)
         or a
         sbc hl, de
         pop de

@@ -54,7 +54,19 @@ def limits(rate_hz: int = DEFAULT_RATE_HZ) -> dict[str, int]:
     arithmetic domain, and stiffness and damping inside the region the rig held at that rate
     (:func:`impctl.firmware.domain.render_limits`)."""
     render = domain.render_limits(rate_hz)
+    bands = render.bands()
+    if len(bands) > STAIR_STEPS:
+        raise ValueError(f"{len(bands)} damping bands at {rate_hz} Hz: the firmware holds "
+                         f"{STAIR_STEPS}")
+    stair = {}
+    for i in range(STAIR_STEPS):  # unused bands hold no damping (lo > hi)
+        lo, hi, k = bands[i] if i < len(bands) else (256.0, -1.0, 0.0)
+        stair.update({f"S{i}_BLO": math.ceil(lo / B_LSB), f"S{i}_BHI": math.floor(hi / B_LSB),
+                      f"S{i}_K": round(k / K_LSB)})
+    ke = math.floor(domain.KE_MAX / (K_LSB * ELIM_LSB)) + 1  # the first product refused
     return {
+        **stair,
+        "KE_LO": ke & 0xFFFF, "KE_HI": ke >> 16,  # Σ|k_ij| · elim of the stiffest row
         "K_ROW": round(render.k_max / K_LSB),  # Σ|k_ij| of a row
         "B_MIN": math.ceil(render.b_min / B_LSB),
         "B": round(render.b_max / B_LSB),
@@ -68,6 +80,17 @@ def limits(rate_hz: int = DEFAULT_RATE_HZ) -> dict[str, int]:
         "TL": 2047,
         "FLAGS": FLAG_GRAVITY | FLAG_OBS0 | FLAG_OBS1 | FLAG_ARM,
     }
+
+
+STAIR_STEPS = 4
+"""Damping bands the firmware's staircase of row-sum limits holds (acceptance.asm stair_k)."""
+
+
+def stair_k(b: int, lim: dict[str, int]) -> int:
+    """The row-sum limit (counts) the staircase gives damping ``b`` (counts): the largest of
+    the bands holding it, 0 where none does (the firmware's stair_k)."""
+    return max([lim[f"S{i}_K"] for i in range(STAIR_STEPS)
+                if lim[f"S{i}_BLO"] <= b <= lim[f"S{i}_BHI"]], default=0)
 
 
 def record_limits(lim: dict[str, int]) -> dict[str, tuple]:
@@ -110,11 +133,15 @@ def record_within_limits(k: int, payload: bytes, lim: dict[str, int] = LIMITS) -
 
 
 def rows_within_limits(data: bytes, lim: dict[str, int] = LIMITS) -> bool:
-    """Every row of |K| of a whole set (60 bytes) sums to at most lim["K_ROW"]."""
+    """Every row of |K| of a whole set (60 bytes) sums to at most the staircase's limit at the
+    set's damping, and the stiffest row times the error clamp to at most KE."""
     k11, k22, k33 = _fields(data[6:12])
     k12, k13, k23 = _fields(data[12:18])
-    rows = ((k11, k12, k13), (k12, k22, k23), (k13, k23, k33))
-    return all(sum(abs(k) for k in row) <= lim["K_ROW"] for row in rows)
+    b, elim, _ = _fields(data[18:24])
+    sums = [sum(abs(k) for k in row) for row in ((k11, k12, k13), (k12, k22, k23),
+                                                 (k13, k23, k33))]
+    return all(v <= stair_k(b, lim) for v in sums) and \
+        max(sums) * elim < lim["KE_HI"] << 16 | lim["KE_LO"]
 
 
 def within_limits(data: bytes, lim: dict[str, int] = LIMITS) -> bool:

@@ -8,9 +8,9 @@
 ; ---------------------------------------------------------------------------------------------
 ; cmd_step -- one step of command acceptance, in the main line between ticks: the frame at the
 ; head of the command queue (records in one step, a hill's record in two: E2E and the field
-; limits, then the peak-force check and the record taken; a COMMIT in three: checks and row
-; limits; set CRC and, accepted, the swap; the written set restarted from the committed
-; one). Every step fits CMD_STEP_T (tests/test_acceptance.py), so the main loop starts none
+; limits, then the peak-force check and the record taken; a COMMIT in four: checks and the
+; staircase's row limit at the set's damping; the rows of |K| and the force the valley may
+; pull; set CRC and, accepted, the swap; the written set restarted from the committed one). Every step fits CMD_STEP_T (tests/test_acceptance.py), so the main loop starts none
 ; within it of the next timer edge and a tick is never held off.
 ;   CMD record k: checked by rx_e2e (DLC 8, alive counter of the pending set, CRC) and
 ;     rec_limits, then six bytes into the written set at 6k and bit k of rx_mask
@@ -25,7 +25,10 @@ cmd_step:
         ld a, (c_stage)
         cp 2
         jp z, cs_stage2
-        jp nc, cs_stage3
+        cp 3
+        jp z, cs_stage3
+        cp 4
+        jp z, cs_rows
         ld a, (h_stage)
         or a
         jr nz, cs_hill                  ; a hill record's second step
@@ -130,6 +133,12 @@ cs_seq_ok:
         or a
         ld a, REJ_LIMIT
         jr nz, rx_commit_reject
+        ld ix, (p_w)
+        call stair_k                    ; the row-sum limit at the set's damping
+        ld a, 4                         ; the rows next
+        ld (c_stage), a
+        ret
+cs_rows:                                ; ---- COMMIT, stage 1b: the rows of |K|
         ld ix, (p_w)
         call row_limits
         ld a, REJ_LIMIT

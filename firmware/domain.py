@@ -17,7 +17,9 @@ from impctl.protocol.limits import (  # noqa: F401  (the operating domain, re-ex
     F_MAX,
     HILL_PEAK_MAX,
     HILL_R,
+    K_DRAW_MAX,
     K_MAX,
+    KE_MAX,
     RENDER_LIMITS_PATH,
     RENDER_MARGIN,
     RenderLimits,
@@ -30,18 +32,22 @@ from . import golden
 
 
 def fit_to(p: golden.ParamSet, lim: RenderLimits) -> golden.ParamSet:
-    """``p`` with its stiffness scaled down, row sums and all, to at most ``lim.k_max`` and
-    its damping clamped into ``lim``'s band: a set the firmware built for that rate accepts
-    (what a sample of the arithmetic domain may exceed)."""
+    """``p`` with its damping clamped into ``lim``'s band and its stiffness scaled down, row
+    sums and all, to at most what ``lim`` accepts at that damping (its staircase), and its
+    error clamp to what that stiffness may pull (KE_MAX): a set the firmware built for that
+    rate accepts (what a sample of the arithmetic domain may exceed)."""
+    p.b = max(math.ceil(lim.b_min / B_LSB), min(math.floor(lim.b_max / B_LSB), p.b))
     (k11, k22, k33), (k12, k13, k23) = p.k_diag, p.k_off
     rows = (abs(k11) + abs(k12) + abs(k13), abs(k12) + abs(k22) + abs(k23),
             abs(k13) + abs(k23) + abs(k33))
-    top = math.floor(lim.k_max / K_LSB)
+    top = math.floor((lim.k_max_at(p.b * B_LSB) or 0.0) / K_LSB)
     if max(rows) > top:
         f = top / max(rows)
         p.k_diag = tuple(int(v * f) for v in p.k_diag)
         p.k_off = tuple(int(v * f) for v in p.k_off)
-    p.b = max(math.ceil(lim.b_min * 128), min(math.floor(lim.b_max * 128), p.b))
+        rows = tuple(int(v * f) + 3 for v in rows)  # (an upper bound after the truncation)
+    if max(rows) * p.elim * K_LSB * ELIM_LSB > KE_MAX:
+        p.elim = max(1, math.floor(KE_MAX / (max(rows) * K_LSB * ELIM_LSB)))
     return p
 
 
@@ -64,8 +70,10 @@ def _q14(v: float) -> int:
     return max(-32768, min(32767, int(round(v * 2**14))))
 
 
-def draw(rng: np.random.Generator, edge: bool = False) -> Sample:
-    """One whole-tick input over the domain; ``edge`` picks boundary values more often."""
+def draw(rng: np.random.Generator, edge: bool = False, k_max: float = K_DRAW_MAX) -> Sample:
+    """One whole-tick input over the domain; ``edge`` picks boundary values more often;
+    stiffness row sums up to ``k_max`` (N/m; the arithmetic domain reaches K_MAX), the error
+    clamp within what that stiffness may pull (KE_MAX)."""
     ph_lo, ph_hi = int(-60 / 360 * 65536), int(75 / 360 * 65536)
     th = int(rng.integers(0, 65536))
     ph = int(rng.integers(ph_lo, ph_hi + 1))
@@ -85,12 +93,12 @@ def draw(rng: np.random.Generator, edge: bool = False) -> Sample:
     sign = np.triu(sign) + np.triu(sign, 1).T
     kmat = row * sign
     kmat[np.diag_indices(3)] = np.abs(kmat[np.diag_indices(3)])
-    kmat *= K_MAX / np.max(np.sum(np.abs(kmat), axis=1)) * (1.0 if edge else rng.uniform(0, 1))
-    kc = np.floor(np.abs(kmat) / K_LSB) * np.sign(kmat)  # toward zero: row sums stay ≤ K_MAX
+    kmat *= k_max / np.max(np.sum(np.abs(kmat), axis=1)) * (1.0 if edge else rng.uniform(0, 1))
+    kc = np.floor(np.abs(kmat) / K_LSB) * np.sign(kmat)  # toward zero: row sums stay ≤ k_max
     p.k_diag = tuple(int(kc[i, i]) for i in range(3))
     p.k_off = (int(kc[0, 1]), int(kc[0, 2]), int(kc[1, 2]))
     p.b = int(rng.uniform(0, B_MAX) / B_LSB)
-    p.elim = int(rng.uniform(0.005, ELIM_MAX) / ELIM_LSB)
+    p.elim = int(rng.uniform(0.005, min(ELIM_MAX, KE_MAX / max(k_max, 1.0))) / ELIM_LSB)
     p.force = tuple(int(v) for v in rng.integers(-int(F_MAX / F_LSB), int(F_MAX / F_LSB) + 1, 3))
     cs, iotas, gains = [], [], []
     for _ in range(2):

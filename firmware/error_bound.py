@@ -16,7 +16,8 @@ from . import domain, golden
 from .build import DEFAULT_RATE_HZ
 
 R_MAX = 1.1  # m: the longest extension of the arm (zero extension is sampled too)
-F_MAX = domain.K_MAX * domain.ELIM_MAX + domain.F_MAX + 2 * domain.HILL_PEAK_MAX  # N
+F_MAX = min(domain.K_DRAW_MAX * domain.ELIM_MAX, domain.KE_MAX) + domain.F_MAX \
+    + 2 * domain.HILL_PEAK_MAX  # N (the sampled domain's stiffness: domain.draw)
 OMEGA_MAX = 300 * 2 * math.pi / 65536 * 300  # rad/s at 300 counts/tick, 300 Hz
 
 
@@ -45,7 +46,7 @@ def bound_lsb(axis: int, rate_hz: int = DEFAULT_RATE_HZ) -> float:
     eps_x = R_MAX * eps_cc
     eps_e = eps_x + 2.0**-18  # e rounded to 2^-17 m
     # F: the three partial forces, each rounded to 2^-7 N (the force and weight add exactly)
-    eps_f = domain.K_MAX * eps_e + 2 * _hill_error(eps_x) + 3 * 2.0**-8
+    eps_f = domain.K_DRAW_MAX * eps_e + 2 * _hill_error(eps_x) + 3 * 2.0**-8
     lever = {1: R_MAX, 2: R_MAX, 3: 1.0}[axis]
     eps_lever = {1: eps_rc, 2: 0.0, 3: 0.0}[axis]
     eps_dir = {1: eps_s, 2: eps_cc, 3: eps_cc}[axis]

@@ -61,11 +61,12 @@ def acceptance_constants(rate_hz: int | None = None) -> dict[str, int]:
     rejection-counter indices."""
     from impctl.protocol.codec import ALIVE_MOD
 
-    from .acceptance import REASONS, limits
+    from .acceptance import REASONS, STAIR_STEPS, limits
 
     out = {f"LIM_{k}": v for k, v in (limits() if rate_hz is None else limits(rate_hz)).items()}
     out.update({f"REJ_{r.upper()}": i for i, r in enumerate(REASONS)})
     out["N_REJ"] = len(REASONS)
+    out["STAIR_STEPS"] = STAIR_STEPS
     out["ALIVE_MOD"] = ALIVE_MOD
     return out
 

@@ -13,6 +13,7 @@
 ;   rx.asm        rx_pos, rx_age, js_tick, js_bad, part_mask (set), rx_part (the others'
 ;                 slots), hb_*, activate, ping_pending, cq_buf/cq_tail/cq_count/cq_lost
 ;   commands.asm, acceptance.asm  set_a/b/c (the written set), rx_frame, rx_mask, rx_bad,
+;                 v_klim, v_krow,
 ;                 exp_alive, last_seq, seq_valid, rej_counts, commits, r_crc, c_stage, h_stage,
 ;                 cq_head, cq_count (popped), fresh (set)
 ;   local.asm     l_* (the fast local loop: its base, coefficients, samples), v_base
@@ -152,4 +153,6 @@ l_j             EQU l_lev2 + 2          ; 3 x s16: the own column's unit directi
 l_m             EQU l_j + 6             ; 3 bytes: 1 where the error is not clamped
 l_t             EQU l_m + 3             ; s32: a term of the quadratic form
 l_acc           EQU l_t + 4             ; s32: the quadratic form's sum
-RAM_CLEAR       EQU l_acc + 4 - RAM_START
+v_klim          EQU l_acc + 4           ; word: the row-sum limit at the set's damping (COMMIT)
+v_krow          EQU v_klim + 2          ; word: the largest row sum of |K| (row_limits)
+RAM_CLEAR       EQU v_krow + 2 - RAM_START

@@ -16,7 +16,7 @@ from impctl.reference import closedloop, scenarios
 
 from .buses import open_bus
 from .recorder import HEADER, Recorder, stop_on_signals, trajectory_row
-from .twins import GoldenLaw
+from .twins import GoldenLaw, replay
 
 
 @dataclass(frozen=True)
@@ -97,13 +97,17 @@ def run(args: RunOptions) -> dict:
         # They run on the boards' period (a whole number of T-states, Rig.period_hz) and
         # integrate the plant on the rig's slices, or they drift from the rig.
         latency = rig.dac_latency(len(traj.t))
-        same = dict(rate_hz=rig.period_hz, duration_s=len(traj.t) / rig.period_hz,
-                    latency=latency, differenced_rates=True,
-                    commands=r.held, tau0=traj.tau[0], grid=rig.slice_grid())
-        twin = closedloop.run_float(sc, **same)
+        if rig.fw.local_n:  # every write of the local loop too, in its order (twins.replay)
+            twin = replay(sc, rig, r.held, traj.tau[0], "float")
+            gold = replay(sc, rig, r.held, traj.tau[0], "golden")
+        else:
+            same = dict(rate_hz=rig.period_hz, duration_s=len(traj.t) / rig.period_hz,
+                        latency=latency, differenced_rates=True,
+                        commands=r.held, tau0=traj.tau[0], grid=rig.slice_grid())
+            twin = closedloop.run_float(sc, **same)
+            # ... and the golden integer law on the same plant: the rig, to the bit
+            gold = closedloop.run_float(sc, **same, controller=GoldenLaw(int(args.rate)))
         dev = np.linalg.norm(np.array(traj.x) - np.array(twin.x), axis=1)
-        # ... and the golden integer law on the same plant: the rig, to the bit
-        gold = closedloop.run_float(sc, **same, controller=GoldenLaw(int(args.rate)))
         dev_golden = np.linalg.norm(np.array(traj.x) - np.array(gold.x), axis=1)
         boards = rig.boards.values()
         extra = {

@@ -109,7 +109,8 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
                      "p99_err_lsb": float(np.percentile(e, 99)),
                      "mean_err_lsb": float(e.mean()), "max_err_nm": float(e.max() * lsb),
                      "lsb_nm": lsb, "unit": "N" if n == 3 else "N·m"})
-    return {"samples": samples, "seed": seed, "rate_hz": rate_hz, "k_max_n_per_m": domain.K_MAX,
+    return {"samples": samples, "seed": seed, "rate_hz": rate_hz,
+            "k_max_n_per_m": domain.K_DRAW_MAX,
             "mismatches_vs_golden": mismatches, "axes": axes, "interrupted": interrupted}
 
 

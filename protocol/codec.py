@@ -71,17 +71,23 @@ def validate(cmd: ImpedanceCommand, rate_hz: int = DEFAULT_RATE_HZ) -> None:
     if k.shape != (3, 3) or np.any(np.abs(k - k.T) > 1e-9):
         raise CommandError("stiffness: K must be a symmetric 3×3 matrix")
     rows = np.sum(np.abs(k), axis=1)
-    if np.any(rows > lim.k_max + 1e-9) or np.any(np.diag(k) < 0):
-        raise CommandError(f"stiffness: each row of |K| must sum to ≤ {lim.k_max:g} N/m, "
-                           f"{held}, and the diagonal be ≥ 0 (row sums "
-                           f"{np.round(rows, 1).tolist()})")
     b = _isotropic(cmd.b)
-    if not lim.b_min <= b <= lim.b_max:
+    k_max = lim.k_max_at(b)
+    if k_max is None:
         raise CommandError(f"damping: b = {b:g} N·s/m is outside {lim.b_min:g}..{lim.b_max:g}, "
                            f"{held}")
+    if np.any(rows > k_max + 1e-9) or np.any(np.diag(k) < 0):
+        band = f" with b = {b:g} N·s/m" if lim.steps else ""
+        raise CommandError(f"stiffness: each row of |K| must sum to ≤ {k_max:g} N/m{band}, "
+                           f"{held}, and the diagonal be ≥ 0 (row sums "
+                           f"{np.round(rows, 1).tolist()})")
     elim = cmd.error_limit if cmd.error_limit is not None else limits.ELIM_MAX
     if not 0.0 < elim <= limits.ELIM_MAX:
         raise CommandError(f"error limit: {elim:g} m is outside (0, {limits.ELIM_MAX:g}]")
+    if float(rows.max()) * elim > limits.KE_MAX + 1e-9:
+        raise CommandError(f"error limit: {elim:g} m with a row of |K| of {rows.max():g} N/m "
+                           f"pulls {rows.max() * elim:.0f} N, past the law's "
+                           f"{limits.KE_MAX:g} N: at most {limits.KE_MAX / rows.max():.4g} m")
     f = np.asarray(cmd.force, float) + b * np.asarray(cmd.v0, float)
     if np.any(np.abs(f) > limits.F_MAX):
         raise CommandError(f"force: |F + b·V0| = {np.round(f, 2).tolist()} N exceeds "

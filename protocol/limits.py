@@ -32,10 +32,16 @@ def local_n_for(rate_hz: float) -> int:
     return LOCAL_N_BY_RATE.get(int(rate_hz), 0)
 
 
-K_MAX = 1000.0
-"""N/m: the stiffest K the fixed-point law represents within its error bound, as a bound on
-each row's sum of |k_ij| (the arithmetic domain; what a rate holds stably may be less:
+K_MAX = 8000.0
+"""N/m: the stiffest K the fixed-point law represents (k in 1/4 N/m reaches 8 191), as a bound
+on each row's sum of |k_ij| (the arithmetic domain; what a design holds stably may be less:
 :func:`render_limits`)."""
+KE_MAX = 190.0
+"""N: the largest force the valley may pull with, a row's |K| sum times the error clamp: the
+stiffness share (2^-7 N in s16, ±256 N) must hold it with the commanded force and the
+sliding mass's weight besides (F_MAX + 22 N)."""
+K_DRAW_MAX = 1000.0
+"""N/m: the stiffest row sum the accuracy sampler draws by default (``domain.draw``)."""
 B_MAX = 100.0  # N·s/m
 F_MAX = 40.0  # N per component of the commanded force
 ELIM_MAX = 0.12  # m
@@ -67,6 +73,18 @@ class RenderLimits:
     source: str
     k_fail: float | None = None
     """The first stiffness of the measured grid not held throughout the damping band."""
+    steps: tuple[tuple[float, float, float], ...] = ()
+    """The staircase: (b_lo, b_hi, k_max) bands, each the largest row sum held at both ends
+    of its damping band; () for a single box (k_max over b_min..b_max)."""
+
+    def bands(self) -> tuple[tuple[float, float, float], ...]:
+        """The staircase's bands, the single box as one."""
+        return self.steps or ((self.b_min, self.b_max, self.k_max),)
+
+    def k_max_at(self, b: float) -> float | None:
+        """The largest row sum of |K| accepted with damping ``b`` (None: b refused)."""
+        ks = [k for lo, hi, k in self.bands() if lo - 1e-9 <= b <= hi + 1e-9]
+        return max(ks) if ks else None
 
 
 @cache
@@ -84,9 +102,11 @@ def render_limits(rate_hz: int = DEFAULT_RATE_HZ, table: dict | None = None) -> 
     src = max(below) if below else rates[0]
     box = table["rates"][str(src)]
     margin = float(table["margin"])
+    steps = tuple((max(0.0, lo), min(B_MAX, hi), min(K_MAX, k * (1 - margin)))
+                  for lo, hi, k in box.get("steps", ()))
     return RenderLimits(int(rate_hz), min(K_MAX, box["k_max"] * (1 - margin)),
                         max(0.0, box["b_min"]), min(B_MAX, box["b_max"]), src, margin,
-                        table["command"], box.get("k_fail"))
+                        table["command"], box.get("k_fail"), steps)
 
 
 def hill_counts(radius: float, peak: float) -> tuple[int, int]:

@@ -145,8 +145,8 @@ def test_every_command_step_fits_the_guard_before_the_timer_edge():
             board.run_until(board.t + 8000)
         commands_done(board, FW.image.symbols)
     rep = prof.report()["cmd_step"]
-    # ten records, the two hills' second steps and three COMMIT stages
-    assert rep["calls"] == 15 * len(_valid_sets())
+    # ten records, the two hills' second steps and four COMMIT stages
+    assert rep["calls"] == 16 * len(_valid_sets())
     assert rep["max_t"] <= CMD_STEP_T
     assert board.read_ram(FW.image.symbols["commits"], 1)[0] == len(_valid_sets())
 
@@ -191,3 +191,37 @@ def test_a_remote_frame_on_a_joint_state_identifier_is_ignored_not_refused():
                                     is_extended_id=False))
     assert fz.board.read_ram(FW.symbol("js_bad"), 1)[0] == 0
     assert list(fz.board.read_ram(FW.symbol("js_tick"), 3)) == [0, 0, 0]
+
+
+def test_the_firmware_accepts_the_staircase_and_nothing_beyond():
+    """At 25 Hz (the local loop's design) the row-sum limit follows the damping band: each
+    band's limit is accepted inside it and one count more refused; the stiffest row times the
+    error clamp may pull KE_MAX and no more. The board and the golden model agree."""
+    from dataclasses import replace
+
+    fw = cached("axis", 25)
+    lim = acceptance.limits(25)
+    ke = lim["KE_HI"] << 16 | lim["KE_LO"]  # the first product refused
+    base = _valid_sets()[0]
+    cases = []
+    for i in range(acceptance.STAIR_STEPS):
+        lo, hi, k = lim[f"S{i}_BLO"], lim[f"S{i}_BHI"], lim[f"S{i}_K"]
+        if lo > hi:
+            continue
+        b = lo + 1  # inside this band only
+        elim = min(base.elim, (ke - 1) // (k + 1))
+        cases += [(b, k, elim, True), (b, k + 1, elim, False)]
+    k = lim["S3_K"]
+    cases += [(lim["S3_BLO"] + 1, k, (ke - 1) // k, True),
+              (lim["S3_BLO"] + 1, k, (ke - 1) // k + 1, False)]
+    sym = fw.image.symbols
+    for b, k, elim, ok in cases:
+        p = replace(base, k_diag=(k, k, k), k_off=(0, 0, 0), b=b, elim=elim)
+        assert acceptance.within_limits(p.to_bytes(), lim) == ok, (b, k, elim)
+        board = Board(fw.rom, BoardConfig(node_id=3, rate_hz=fw.rate_hz))
+        board.run_until(20_000)  # a fresh board: its first set, any sequence
+        for msg in Encoder(rate_hz=25).frames(p, full=True):
+            board.deliver(msg)
+            board.run_until(board.t + 8000)
+        commands_done(board, sym)
+        assert board.read_ram(sym["commits"], 1)[0] == ok, (b, k, elim)

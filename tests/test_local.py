@@ -89,9 +89,9 @@ def test_the_full_law_leaves_the_golden_coefficients(ticking, seed, edge, design
 
 @pytest.mark.parametrize("local_n, held", [(8, True), (0, False)])
 def test_the_rig_holds_a_stiffness_the_whole_law_alone_does_not(monkeypatch, local_n, held):
-    """zwidth's rig trials (K put in the boards' RAM beyond the acceptance limits, free space
-    and the wall) at 25 Hz, K = 2 000 N/m, b = 60 N·s/m: held with 8 corrections a tick, not
-    by the whole law alone; never an overrun or the safe set."""
+    """zwidth's rig trials (the command over the bus, free space and the wall) at 25 Hz,
+    K = 2 000 N/m, b = 60 N·s/m: held with 8 corrections a tick, not by the whole law alone;
+    never an overrun or the safe set."""
     from impctl.host import scenario_runner, zwidth
 
     fw = cached("axis", 25, local_n=local_n)
@@ -100,7 +100,7 @@ def test_the_rig_holds_a_stiffness_the_whole_law_alone_does_not(monkeypatch, loc
                         lambda sc, **kw: run_rig(sc, firmware=fw, **kw))
     for case in ("free", "wall"):
         t = zwidth.run_trial("rig", 25, case, 2000.0, 60.0)
-        assert not t.via_bus  # beyond today's 25 Hz acceptance box: put in RAM
+        assert t.via_bus
         assert t.held is held, (case, t)
         if held:
             assert t.overruns == 0 and not t.safe

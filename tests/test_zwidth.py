@@ -86,20 +86,21 @@ def test_the_firmware_refuses_damping_below_the_region() -> None:
         assert not acceptance.record_within_limits(k, low)
 
 
-@pytest.mark.parametrize("rate", sorted({DEFAULT_RATE_HZ, 70}))
+@pytest.mark.parametrize("rate", sorted({DEFAULT_RATE_HZ, 70, 25}))
 @pytest.mark.parametrize("case", zwidth.CASES)
 def test_accepted_corners_are_held_on_the_rig(case: str, rate: int) -> None:
-    """The stiffest accepted K with the least and the most accepted damping, and no stiffness
-    with either, sent over the bus to the rig at the default rate and at 70 Hz (the fastest
-    the tick fits with a margin, whose own row of render_limits.json accepts the whole
-    stiffness domain): every one is held."""
+    """Every corner of what the firmware accepts, sent over the bus to the rig: the stiffest
+    accepted K of each damping band with the band's least and most damping, and no stiffness
+    with either — at the default rate, at 70 Hz (the fastest the whole law fits with a
+    margin) and at 25 Hz (the local loop's staircase): every one is held."""
     lim = domain.render_limits(rate)
     assert lim.measured_rate_hz == rate
-    for k in (lim.k_max, 0.0):
-        for b in (lim.b_min, lim.b_max):
-            t = zwidth.run_trial("rig", rate, case, k, b)
-            assert t.via_bus, (k, b)
-            assert t.held, t
+    for lo, hi, k_max in lim.bands():
+        for k in (k_max, 0.0):
+            for b in (lo, hi):
+                t = zwidth.run_trial("rig", rate, case, k, b)
+                assert t.via_bus, (k, b)
+                assert t.held, t
 
 
 def test_zwidth_cli(tmp_path: Path, capsys) -> None:

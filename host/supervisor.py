@@ -15,6 +15,10 @@ from impctl.protocol import dbc
 from impctl.protocol.codec import Encoder, params_from_command
 from impctl.reference.command import ImpedanceCommand, isotropic
 
+IN_FLIGHT = 2
+"""Sets the supervisor keeps on their way at once (sent, not yet committed by every axis):
+the next goes out while the axes still take the last, a step at a time between ticks (the
+axes' command queue holds two whole sets)."""
 LAG_S = 0.12
 """Seconds a set may stay uncommitted by an axis before the supervisor asks for its sequence
 (PING) and sends the whole set again."""
@@ -49,6 +53,8 @@ class Supervisor:
     _act: dict[int, int] | None = None
     """Per axis, its commit count when the last activation went out."""
     _behind: int = 0
+    _seen: tuple = ()
+    """The axes' commit counts at the last period (progress resets the lag)."""
     _axis_seq: int | None = None
 
     def __post_init__(self) -> None:
@@ -80,18 +86,25 @@ class Supervisor:
         state, self._act = safety.activation(self._act, self.commits)
         return state
 
-    def _pending(self) -> bool:
-        """Is a set sent not yet committed by every axis (as their AXIS_STATUS tell)? The axes
+    def _in_flight(self) -> int:
+        """Sets sent and not yet committed by every axis (as their AXIS_STATUS tell). The axes
         accept commands between ticks, a step at a time: a set takes a period or a few."""
         if len(self.commits) < 3 or self.last is None:
-            return False
-        return any(c != (self._sets - self._base.get(n, 0)) & 0xFF
+            return 0
+        return max((self._sets - self._base.get(n, 0) - c) & 0xFF
                    for n, c in self.commits.items())
 
+    def _pending(self) -> bool:
+        """Is a set sent not yet committed by every axis?"""
+        return self._in_flight() > 0
+
     def _lagging(self) -> bool:
-        """Has a set stayed uncommitted by some axis for LAG_S (a set lost or corrupted on the
-        way: the axes then refuse the following ones)?"""
-        self._behind = self._behind + 1 if self._pending() else 0
+        """Has a set stayed uncommitted by some axis for LAG_S with no axis committing
+        anything meanwhile (a set lost or corrupted on the way: the axes then refuse the
+        following ones)?"""
+        seen = tuple(sorted(self.commits.items()))
+        moved, self._seen = seen != self._seen, seen
+        self._behind = self._behind + 1 if self._pending() and not moved else 0
         return self._behind >= max(3, round(LAG_S * self.rig.rate_hz))
 
     def period(self, cmd: ImpedanceCommand | None) -> None:
@@ -126,8 +139,8 @@ class Supervisor:
                                        is_extended_id=False)])
             self._behind = 0
             return
-        elif self._pending():
-            return  # the newest command goes out once the axes hold the previous one
+        elif self._in_flight() >= IN_FLIGHT:
+            return  # the newest command goes out once the axes hold an earlier one
         elif params != self.last:
             self._send(self.enc.frames(params))  # committed atomically
         self.last = params
@@ -140,15 +153,18 @@ def unarmed(p: ParamSet) -> bytes:
 
 
 def fit_command(cmd: ImpedanceCommand, rate_hz: int) -> ImpedanceCommand:
-    """``cmd`` with its stiffness scaled down (the largest row sum of |K| to the limit) and its
-    damping clamped into the band the firmware built for ``rate_hz`` accepts."""
+    """``cmd`` with its damping clamped into the band the firmware built for ``rate_hz``
+    accepts and its stiffness scaled down (the largest row sum of |K| to the limit at that
+    damping)."""
     lim = domain.render_limits(rate_hz)
+    b = float(np.asarray(cmd.b, float).reshape(-1)[0])
+    b = min(lim.b_max, max(lim.b_min, b))
     k = np.asarray(cmd.k, float)
     top = float(np.max(np.sum(np.abs(k), axis=1)))
-    if top > lim.k_max:
-        k = k * (lim.k_max / top)
-    b = float(np.asarray(cmd.b, float).reshape(-1)[0])
-    return replace(cmd, k=k, b=isotropic(min(lim.b_max, max(lim.b_min, b))))
+    k_max = lim.k_max_at(b) or 0.0
+    if top > k_max:
+        k = k * (k_max / top)
+    return replace(cmd, k=k, b=isotropic(b))
 
 
 def safe_command() -> ImpedanceCommand:

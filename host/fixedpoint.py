@@ -49,7 +49,40 @@ ACCURACY_CHUNK = 500
 """Samples per work item of the accuracy campaign; item j draws from its own generator
 (seed, j), so the result is the same for any number of workers."""
 
-_harnesses: dict[tuple[int, str], dict[int, AxisHarness]] = {}
+_harnesses: dict[tuple[int, str, str], dict[int, AxisHarness]] = {}
+
+
+def _boards(rate_hz: int, core: str, role: str) -> dict[int, AxisHarness]:
+    """The three boards of this process for ``role`` ("tick" or "correction": a correction
+    run by hand moves its board's sample schedule, so the two never share a board)."""
+    key = (rate_hz, core, role)
+    if key not in _harnesses:
+        fw = cached("axis", rate_hz)
+        _harnesses[key] = {a: AxisHarness(fw, a, core) for a in AXES}
+    return _harnesses[key]
+
+
+def float_correction(axis: int, s: domain.Sample, c: golden.AxisConstants, base: float,
+                     dq_s: int, d: int) -> float:
+    """The float two-rate law's correction (reference.locallaw) of the full law's command
+    ``base`` (DAC counts) at the sample's state, for an offset of ``dq_s`` encoder counts from
+    its sample and a velocity difference ``d`` (counts per tick), DAC counts, limited."""
+    from impctl.reference.command import ImpedanceCommand, isotropic
+    from impctl.reference.locallaw import local_coefficients
+
+    from .twins import FIRMWARE_TERMS
+
+    p = s.params
+    cmd = ImpedanceCommand(x0=np.array(p.x0) * FORMATS["x0"].scale,
+                           k=np.array(p.k_matrix()) * FORMATS["k"].scale,
+                           b=isotropic(p.b * FORMATS["b"].scale),
+                           error_limit=max(0, p.elim) * FORMATS["elim"].scale)
+    kappa, beta = local_coefficients(cmd, s.q, DEFAULT_ARM, FIRMWARE_TERMS)
+    enc = FORMATS[("theta", "phi", "r")[axis - 1]].scale
+    per_nm = hw.DAC_ZERO / DEFAULT_ARM.torque_limits[axis - 1]
+    out = base - (kappa[axis - 1] * dq_s * enc + beta[axis - 1] * d * enc * c.rate_hz) * per_nm
+    tl = max(0, min(2047, p.torque_limit))
+    return max(-tl, min(tl, out))
 
 
 def _accuracy_chunk(item: tuple[int, int, int, int, str, int]) -> tuple[int, list[list[float]]]:
@@ -57,13 +90,10 @@ def _accuracy_chunk(item: tuple[int, int, int, int, str, int]) -> tuple[int, lis
     per axis. The three boards are booted once per process and reused: a tick's result
     depends on its inputs only (every mismatch would show it)."""
     seed, j, n, rate_hz, core, chunk = item
-    harness = _harnesses.get((rate_hz, core))
-    if harness is None:
-        fw = cached("axis", rate_hz)
-        harness = _harnesses[(rate_hz, core)] = {a: AxisHarness(fw, a, core) for a in AXES}
+    harness = _boards(rate_hz, core, "tick")
     c = golden.AxisConstants(rate_hz=rate_hz)
     rng = np.random.default_rng([seed, j])
-    errs: list[list[float]] = [[], [], []]
+    errs: list[list[float]] = [[], [], [], [], [], []]
     mismatches = 0
     for k in range(n):
         s = domain.draw(rng, edge=((j * chunk + k) % 10 == 0))
@@ -74,7 +104,36 @@ def _accuracy_chunk(item: tuple[int, int, int, int, str, int]) -> tuple[int, lis
             if dac != g.dac:
                 mismatches += 1
             errs[a - 1].append(abs(g.counts - float_counts(a, s, c)))
+            if c.local_n:  # a correction of this tick's command, on its own board
+                mismatches += _correction_sample(a, s, c, g, rng, core, errs[3 + a - 1])
     return mismatches, errs
+
+
+def _correction_sample(axis: int, s: domain.Sample, c: golden.AxisConstants,
+                       g: golden.TickTrace, rng: np.random.Generator, core: str,
+                       errs: list[float]) -> int:
+    """One correction of the local loop after the tick ``g``: the own encoder moved by up to
+    ±300 counts from the tick's sample, by up to ±150 over the window; the firmware's write
+    (isr_local on a board of its own) against golden.correction (returns 1 on a mismatch),
+    golden against the float correction (its error appended, DAC LSB)."""
+    h = _boards(c.rate_hz, core, "correction")[axis]
+    own = (s.inp.th, s.inp.ph, s.inp.rho)[axis - 1]
+    dq_s, dw = int(rng.integers(-300, 301)), int(rng.integers(-150, 151))
+    q, age = (own + dq_s) & 0xFFFF, int(rng.integers(1, 2 * max(1, c.local_n)))
+    base = golden.LocalBase(g.base, own, s.inp.dq, g.kc, g.bc, age)
+    for name, v in (("l_base", g.base), ("l_q", own), ("l_dq", s.inp.dq), ("l_kc", g.kc),
+                    ("l_bc", g.bc), ("l_rl", max(0, min(4095, s.params.rate_limit))),
+                    ("l_tl", max(0, min(2047, s.params.torque_limit))),
+                    ("l_prev", q - dw), ("prev_counts", g.counts), ("l_at", 0)):
+        h.poke(name, (v & 0xFFFF).to_bytes(2, "little"))
+    h.poke("l_k", b"\x01")
+    h.poke("l_age", bytes([age - 1]))
+    h.board.encoder = q
+    h.call("isr_local")
+    want = golden.correction(base, q, (q - dw) & 0xFFFF, g.counts, s.params, c)
+    d = golden.sat16(dw * c.local_n - s.inp.dq)
+    errs.append(abs(want - float_correction(axis, s, c, g.base, dq_s, d)))
+    return int(h.s16("l_counts") != want)
 
 
 def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str = "z80",
@@ -95,23 +154,28 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
             raise
         results, interrupted = stop.done, True
     samples = sum(item[2] for item in items[:len(results)])
-    errs: dict[int, list[float]] = {1: [], 2: [], 3: []}
+    errs: dict[int, list[float]] = {i: [] for i in range(6)}
     mismatches = 0
     for m, e in results:
         mismatches += m
-        for a in AXES:
-            errs[a].extend(e[a - 1])
-    axes = []
-    for n in AXES:
-        e = np.array(errs[n])
+        for i in range(6):
+            errs[i].extend(e[i])
+
+    def summary(n: int, e: list[float]) -> dict:
+        e = np.array(e)
         lsb = DEFAULT_ARM.torque_limits[n - 1] / hw.DAC_ZERO
-        axes.append({"axis": n, "max_err_lsb": float(e.max()),
-                     "p99_err_lsb": float(np.percentile(e, 99)),
-                     "mean_err_lsb": float(e.mean()), "max_err_nm": float(e.max() * lsb),
-                     "lsb_nm": lsb, "unit": "N" if n == 3 else "N·m"})
-    return {"samples": samples, "seed": seed, "rate_hz": rate_hz,
-            "k_max_n_per_m": domain.K_DRAW_MAX,
-            "mismatches_vs_golden": mismatches, "axes": axes, "interrupted": interrupted}
+        return {"axis": n, "max_err_lsb": float(e.max()),
+                "p99_err_lsb": float(np.percentile(e, 99)),
+                "mean_err_lsb": float(e.mean()), "max_err_nm": float(e.max() * lsb),
+                "lsb_nm": lsb, "unit": "N" if n == 3 else "N·m"}
+
+    out = {"samples": samples, "seed": seed, "rate_hz": rate_hz,
+           "local_n": golden.AxisConstants(rate_hz=rate_hz).local_n,
+           "k_max_n_per_m": domain.K_DRAW_MAX, "mismatches_vs_golden": mismatches,
+           "axes": [summary(n, errs[n - 1]) for n in AXES], "interrupted": interrupted}
+    if errs[3]:  # the local loop's corrections: against the float two-rate law
+        out["corrections"] = [summary(n, errs[3 + n - 1]) for n in AXES]
+    return out
 
 
 WORKLOADS = ("worst", "worst+command", "worst+set", "typical", "idle")
@@ -514,6 +578,12 @@ def format_accuracy(r: dict) -> str:
     for a in r["axes"]:
         lines.append(f"  {a['axis']:4d} {a['max_err_lsb']:8.3f} {a['p99_err_lsb']:8.3f} "
                      f"{a['mean_err_lsb']:9.3f}   {a['max_err_nm']:.4f} {a['unit']}")
+    if "corrections" in r:
+        lines.append(f"  the local loop's corrections ({r['local_n']} a tick; one per sample "
+                     f"and axis), against the float two-rate law:")
+        for a in r["corrections"]:
+            lines.append(f"  {a['axis']:4d} {a['max_err_lsb']:8.3f} {a['p99_err_lsb']:8.3f} "
+                         f"{a['mean_err_lsb']:9.3f}   {a['max_err_nm']:.4f} {a['unit']}")
     return "\n".join(lines)
 
 

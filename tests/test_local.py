@@ -104,3 +104,16 @@ def test_the_rig_holds_a_stiffness_the_whole_law_alone_does_not(monkeypatch, loc
         assert t.held is held, (case, t)
         if held:
             assert t.overruns == 0 and not t.safe
+
+
+def test_accuracy_checks_every_correction_against_golden_and_the_float_law():
+    """impctl accuracy at the local loop's design: each sample's tick and one correction of it
+    per axis, firmware ≡ golden bit for bit, the corrections' error against the float
+    two-rate law reported beside the full law's."""
+    from impctl.host import fixedpoint
+
+    r = fixedpoint.accuracy(40, seed=3, rate_hz=25, workers=1)
+    assert r["mismatches_vs_golden"] == 0 and r["local_n"] == 8
+    assert [a["axis"] for a in r["corrections"]] == [1, 2, 3]
+    assert all(0 < a["max_err_lsb"] < 10 for a in r["corrections"])
+    assert "corrections" not in fixedpoint.accuracy(10, seed=3, rate_hz=50, workers=1)

@@ -99,9 +99,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                          "--engine rig)")
     if getattr(args, "vcd_to", None) is not None and args.vcd_to <= args.vcd_from:
         raise UsageError(f"--vcd-to {args.vcd_to} must be after --vcd-from {args.vcd_from}")
-    if (args.stiffness is not None or args.damping is not None) and \
-            args.scenario not in SCENARIOS:
-        raise UsageError("--stiffness/--damping apply to figure3, contact and free")
+    if (args.stiffness is not None or args.damping is not None
+            or args.error_limit is not None) and args.scenario not in SCENARIOS:
+        raise UsageError("--stiffness/--damping/--error-limit apply to figure3, contact and free")
     if args.stiffness is not None:
         args.stiffness = stiffness_matrix(parse_floats(args.stiffness, "--stiffness"))
     _exact_on_rig(args)
@@ -823,6 +823,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--damping", type=within(float, "--damping", 0, 1000), default=None,
                    metavar="B", help="the scenario's damping instead, N·s/m (isotropic: the "
                                      "axes' Jacobian columns are orthogonal)")
+    r.add_argument("--error-limit", type=positive(float, "--error-limit", 0, 2),
+                   default=None, metavar="M",
+                   help="the scenario's error clamp instead, m (a stiff K may pull 190 N at "
+                        "most: row sum × clamp)")
     r.add_argument("--engine", choices=["rig", "float"], default="rig",
                    help="the rig (three emulated Z-80 axis boards on CAN, the float twin "
                         "beside it; default) or the float twin alone")

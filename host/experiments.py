@@ -33,6 +33,8 @@ class RunOptions:
     """3×3 stiffness, N/m (None: the scenario's)."""
     damping: float | None = None
     """Isotropic damping, N·s/m (None: the scenario's)."""
+    error_limit: float | None = None
+    """The error clamp, m (None: the scenario's): a stiff K may pull only so hard."""
     out: str | None = None
     interface: str | None = None
     channel: str | None = None
@@ -55,10 +57,10 @@ def run(args: RunOptions) -> dict:
     plant, with the float twin beside it) or on the float twin alone, summarise it, and write
     the run's files into ``args.out`` if given."""
     sc = with_impedance(scenarios.SCENARIOS[args.scenario](seed=args.seed),
-                        args.stiffness, args.damping,
-                        int(args.rate))
+                        args.stiffness, args.damping, int(args.rate), args.error_limit)
     out = Path(args.out) if args.out else None
     extra: dict = {}
+    twin_traj = None
     rig = None
     if args.engine == "rig":
         from impctl.host.scenario_runner import run_rig
@@ -108,6 +110,7 @@ def run(args: RunOptions) -> dict:
             # ... and the golden integer law on the same plant: the rig, to the bit
             gold = closedloop.run_float(sc, **same, controller=GoldenLaw(int(args.rate)))
         dev = np.linalg.norm(np.array(traj.x) - np.array(twin.x), axis=1)
+        twin_traj = twin
         dev_golden = np.linalg.norm(np.array(traj.x) - np.array(gold.x), axis=1)
         boards = rig.boards.values()
         extra = {
@@ -148,6 +151,10 @@ def run(args: RunOptions) -> dict:
             expected_force_n=s.expected_force_n,
             force_error=s.force_error,
         )
+        if twin_traj is not None:  # what the float law presses on the same plant and wall
+            f = closedloop.summarize(sc, twin_traj).contact_force_n
+            report.update(float_contact_force_n=f,
+                          force_error_vs_float=abs(s.contact_force_n - f) / max(abs(f), 1e-9))
     report.update(extra)
     if out is not None:
         report["files"] = write_outputs(out, sc, traj, rig, report, scope.get("waves"))
@@ -164,10 +171,10 @@ def _record(scope: dict, from_s: float, to_s: float | None, rig) -> None:
 
 
 def with_impedance(sc: scenarios.Scenario, k: np.ndarray | None, b: float | None,
-                   rate_hz: int) -> scenarios.Scenario:
-    """``sc`` with stiffness ``k`` (3×3, N/m) and isotropic damping ``b`` (N·s/m) where given,
-    validated as the firmware built for ``rate_hz`` accepts commands (CommandError naming the
-    limit otherwise)."""
+                   rate_hz: int, error_limit: float | None = None) -> scenarios.Scenario:
+    """``sc`` with stiffness ``k`` (3×3, N/m), isotropic damping ``b`` (N·s/m) and the error
+    clamp ``error_limit`` (m) where given, validated as the firmware built for ``rate_hz``
+    accepts commands (CommandError naming the limit otherwise)."""
     from dataclasses import replace
 
     from impctl.protocol.codec import validate
@@ -178,6 +185,8 @@ def with_impedance(sc: scenarios.Scenario, k: np.ndarray | None, b: float | None
         cmd = replace(cmd, k=np.asarray(k, float))
     if b is not None:
         cmd = replace(cmd, b=isotropic(b))
+    if error_limit is not None:
+        cmd = replace(cmd, error_limit=float(error_limit))
     if cmd is not sc.command:
         validate(cmd, rate_hz)
     return replace(sc, command=cmd)
@@ -360,6 +369,10 @@ def format_report(r: dict) -> str:
         lines.append(f"  contact force      {r['contact_force_n']:9.3f} N")
         lines.append(f"  K·penetration      {r['expected_force_n']:9.3f} N")
         lines.append(f"  relative error     {r['force_error'] * 100:9.2f} %")
+        if "float_contact_force_n" in r:
+            lines.append(f"  the float law's    {r['float_contact_force_n']:9.3f} N  (the rig "
+                         f"{r['force_error_vs_float'] * 100:.2f} % from it; the wall's own "
+                         f"stiffness is in series with K)")
     if r.get("interrupted"):
         lines.append(f"  interrupted by {r['interrupted']} after {r['duration_s']:.2f} s")
     for f in r.get("files", []) or ([r["vcd"], r["vcd_full"]] if r.get("vcd") else []):

@@ -33,6 +33,7 @@ carries).
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import math
 import textwrap
@@ -59,7 +60,9 @@ SETTLE_WINDOW_S = 0.5
 AMPLITUDE_M = 0.5e-3
 """Largest peak-to-peak motion of a held impedance over the settle window."""
 CONTINUOUS_HZ = 2000
-K_GRID = (0.0, 100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 800.0, 1000.0, 1250.0, 1500.0)
+K_GRID = (0.0, 100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 800.0, 1000.0, 1250.0, 1500.0, 2000.0,
+          3000.0, 4000.0, 5000.0, 6000.0, 8000.0)
+"""Past what any design holds (8 000 N/m at 25 Hz with the local loop; k reaches 8 191)."""
 B_GRID = (0.0, 5.0, 10.0, 20.0, 30.0, 40.0, 60.0, 80.0, 100.0, 130.0)
 STEP_M = 0.02
 WALL_X = 0.80
@@ -349,7 +352,7 @@ def plot(trials: list[Trial], path: Path) -> Path:
     """One panel per rate and case: the rig's held (filled) and not held (×) points over the
     float law's held region at that rate (shaded) and the continuous law's (outlined)."""
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
+    from matplotlib.patches import Polygon
 
     from .figures import save_with_legend  # (it puts matplotlib on the Agg backend)
 
@@ -374,16 +377,14 @@ def plot(trials: list[Trial], path: Path) -> Path:
             ax.scatter([t.k for t in rig if not t.held], [t.b for t in rig if not t.held],
                        s=22, marker="x", color="#c44e52", zorder=3)
             every = [t for t in trials if t.engine == "rig" and t.rate_hz == rate]
-            box = largest_box(every) if every else None
             if every and all(t.overruns for t in every):
                 ax.text(0.5, 0.5, "the firmware does not fit this rate:\nevery tick overruns"
                         f"\n(impctl cycles --rate {rate:g})", transform=ax.transAxes,
                         ha="center", va="center", fontsize=9, color="#c44e52",
                         bbox=dict(facecolor="white", alpha=0.85, edgecolor="none"))
-            if box is not None:
-                ax.add_patch(Rectangle(
-                    (0, box.b_min), box.k_max, box.b_max - box.b_min, fill=False,
-                    edgecolor="#2a7f3f", lw=1.5, ls="--", zorder=2))
+            outline = accepted_outline(int(rate))
+            ax.add_patch(Polygon(outline, closed=True, fill=False, edgecolor="#2a7f3f",
+                                 lw=1.5, ls="--", zorder=2))
             ax.set_title(f"{rate:g} Hz, {CASE_NAMES[case]}", fontsize=10)
             if i == len(cases) - 1:
                 ax.set_xlabel("stiffness K (N/m)")
@@ -402,11 +403,22 @@ def plot(trials: list[Trial], path: Path) -> Path:
                (plt.Line2D([], [], marker="s", ls="", mfc="none", mec="#7f7f7f", ms=9,
                            label="float law, continuous time: held"), "continuous"),
                (plt.Line2D([], [], ls="--", color="#2a7f3f",
-                           label="rig: largest box held in both cases (accepted)"), "rig")]
+                           label="what the firmware built for the rate accepts "
+                                 "(render_limits.json)"), "float")]
     lines = float_label.count("\n")  # a wrapped design label wants a taller legend row
     top = 0.94 - 0.14 * lines / fig.get_figheight()
     return save_with_legend(fig, [h for h, e in handles if e in engines or e == "float"],
                             path, dpi=120, top=top)
+
+
+def accepted_outline(rate_hz: int) -> list[tuple[float, float]]:
+    """The outline, in (K, b), of what the firmware built for ``rate_hz`` accepts: its box or
+    the staircase of its damping bands (each band's row-sum limit up to its stiffness)."""
+    bands = sorted(domain.render_limits(rate_hz).bands())
+    pts = [(0.0, bands[0][0])]
+    for lo, hi, k in bands:
+        pts += [(k, lo), (k, hi)]
+    return [*pts, (0.0, bands[-1][1])]
 
 
 def design_label(field_every: int, latency: float, local: str = "",
@@ -509,6 +521,42 @@ def box_held(trials: list[Trial], box: dict) -> bool:
     return bool(inside) and all(t.held for t in inside)
 
 
+def staircase(trials: list[Trial]) -> dict | None:
+    """Over the rig's trials of one rate: for each damping band between two neighbouring
+    grid dampings, the largest stiffness held, with every smaller one of the grid, in every
+    case at both of its ends — the acceptance staircase (render_limits.json's ``steps``);
+    bands of no stiffness at either end of the range dropped, equal neighbours merged."""
+    ks = sorted({t.k for t in trials})
+    bs = sorted({t.b for t in trials})
+    ok: dict[tuple[float, float], bool] = {}
+    for t in trials:
+        ok[t.k, t.b] = ok.get((t.k, t.b), True) and t.held
+    top = {}
+    for b in bs:
+        held = 0.0 if ok.get((0.0, b)) else None
+        for k in ks:
+            if not ok.get((k, b)):
+                break
+            held = k
+        top[b] = held
+    bands = [[lo, hi, min(top[lo], top[hi])] for lo, hi in itertools.pairwise(bs)
+             if top[lo] is not None and top[hi] is not None]
+    while bands and bands[0][2] == 0.0:
+        bands.pop(0)
+    while bands and bands[-1][2] == 0.0:
+        bands.pop()
+    merged: list[list[float]] = []
+    for band in bands:
+        if merged and merged[-1][2] == band[2] and merged[-1][1] == band[0]:
+            merged[-1][1] = band[1]
+        else:
+            merged.append(band)
+    if not merged:
+        return None
+    return {"k_max": max(k for _, _, k in merged), "b_min": merged[0][0],
+            "b_max": merged[-1][1], "k_fail": None, "steps": merged}
+
+
 def limits_table(report: dict, margin: float, command: str, trials: list[Trial] | None = None,
                  previous: dict | None = None) -> dict:
     """The rig's held boxes as the acceptance table ``protocol/render_limits.json``
@@ -517,14 +565,22 @@ def limits_table(report: dict, margin: float, command: str, trials: list[Trial] 
     ``k_fail`` says how far the first stiffness not held lies beyond). A rate of the
     ``previous`` table whose box the new ``trials`` still hold throughout keeps it, so that
     accepted commands stay accepted while the measurement agrees with them; any other rate
-    gets its largest held box (:func:`largest_box`)."""
+    gets its largest held box (:func:`largest_box`), or, where its design runs the local loop
+    (``limits.local_n_for``), the staircase it holds (:func:`staircase`)."""
+    from impctl.protocol.limits import local_n_for
+
     rates = {}
     for entry in report["summary"].values():
         if entry["engine"] == "rig" and entry["largest_box"] is not None:
             key = str(int(entry["rate_hz"]))
             old = (previous or {}).get("rates", {}).get(key)
             sub = [t for t in trials or [] if t.engine == "rig" and t.rate_hz == entry["rate_hz"]]
-            rates[key] = old if old is not None and box_held(sub, old) else entry["largest_box"]
+            stairs = staircase(sub) if local_n_for(entry["rate_hz"]) and sub else None
+            if stairs is not None:
+                rates[key] = {**stairs, "local_n": local_n_for(entry["rate_hz"])}
+            else:
+                rates[key] = old if old is not None and box_held(sub, old) \
+                    else entry["largest_box"]
     if not rates:
         raise ValueError("no rig rate held any box: nothing to derive limits from")
     return {"margin": margin, "command": command, "rates": rates}
@@ -543,7 +599,8 @@ def scenarios_refused(table: dict, rate_hz: int) -> list[str]:
         cmd = make(0).command
         k = float(np.max(np.sum(np.abs(np.asarray(cmd.k, float)), axis=1)))
         b = float(np.asarray(cmd.b, float).reshape(-1)[0])
-        if k > lim.k_max + 1e-9 or not lim.b_min - 1e-9 <= b <= lim.b_max + 1e-9:
+        k_max = lim.k_max_at(b)
+        if k_max is None or k > k_max + 1e-9:
             out.append(f"{name} (K row {k:g} N/m, b {b:g} N·s/m) is outside K ≤ {lim.k_max:g} "
                        f"N/m, b {lim.b_min:g}–{lim.b_max:g} N·s/m at {rate_hz} Hz")
     return out

@@ -117,3 +117,22 @@ def test_accuracy_checks_every_correction_against_golden_and_the_float_law():
     assert [a["axis"] for a in r["corrections"]] == [1, 2, 3]
     assert all(0 < a["max_err_lsb"] < 10 for a in r["corrections"])
     assert "corrections" not in fixedpoint.accuracy(10, seed=3, rate_hz=50, workers=1)
+
+
+def test_a_stiff_contact_presses_as_the_float_law_does(capsys):
+    """impctl run contact at 25 Hz (the local loop) with K = 3 000 N/m normal to the wall:
+    the rig presses within 2 % of the float two-rate law on the same plant (both ~5.7 % below
+    K·penetration: the wall's stiffness is in series), the golden twin is the rig to the bit;
+    an error clamp that would pull past 190 N is refused, naming the clamp."""
+    import json
+
+    from impctl.host.cli import main
+
+    args = ["run", "contact", "--rate", "25", "--stiffness", "3000,400,400", "--damping", "60"]
+    assert main([*args, "--error-limit", "0.023", "--duration", "2", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["force_error_vs_float"] < 0.02 and r["max_deviation_from_golden_m"] == 0.0
+    assert r["contact_force_n"] < r["expected_force_n"] and r["overruns"] == 0
+    assert main([*args, "--error-limit", "0.1"]) == 2
+    assert "error limit: 0.1 m with a row of |K| of 3000 N/m pulls 300 N" in \
+        capsys.readouterr().err

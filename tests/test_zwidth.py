@@ -182,3 +182,24 @@ def test_written_limits_keep_a_box_the_rig_still_holds() -> None:
     assert zwidth.limits_table(report, 0.0, "cmd")["rates"]["50"]["k_max"] == 300
     assert zwidth.box_held([t for t in trials if t.rate_hz == 50], keep)
     assert not zwidth.box_held([t for t in trials if t.rate_hz == 50], gone)
+
+
+def test_write_limits_derives_the_staircase_the_rig_held() -> None:
+    """For each damping band between neighbouring grid dampings, the largest stiffness held
+    (with every smaller one) in both cases at both ends; equal neighbours merge; the plot's
+    outline of what the firmware accepts follows the bands of render_limits.json."""
+    held = {(0, 20): 1, (400, 20): 1, (1000, 20): 0, (0, 30): 1, (400, 30): 1, (1000, 30): 1,
+            (2000, 30): 1, (3000, 30): 0, (0, 40): 1, (400, 40): 1, (1000, 40): 1,
+            (2000, 40): 1, (3000, 40): 1, (0, 60): 1, (400, 60): 1, (1000, 60): 1,
+            (2000, 60): 1, (3000, 60): 1, (0, 80): 1, (400, 80): 1, (1000, 80): 1,
+            (2000, 80): 1, (3000, 80): 1}
+    trials = [zwidth.Trial("rig", 25, case, float(k), float(b), held=bool(h))
+              for (k, b), h in held.items() for case in ("free", "wall")]
+    trials[-1].held = False  # one case not held: (3000, 80) is not held
+    st = zwidth.staircase(trials)
+    assert st["steps"] == [[20.0, 30.0, 400.0], [30.0, 40.0, 2000.0], [40.0, 60.0, 3000.0],
+                           [60.0, 80.0, 2000.0]]
+    assert (st["k_max"], st["b_min"], st["b_max"]) == (3000.0, 20.0, 80.0)
+    outline = zwidth.accepted_outline(25)
+    for lo, hi, k in domain.render_limits(25).bands():
+        assert (k, lo) in outline and (k, hi) in outline

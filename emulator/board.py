@@ -110,6 +110,7 @@ class Board:
         self._done = False
         self._tx_irq_armed = False
         self._stall_at: tuple[int, int] | None = None
+        self._hang_at: tuple[int, int] | None = None
         self._next_edge = self.config.budget_t
         self._tick_time_latch = 0
         self._cmp_lo = 0
@@ -312,6 +313,13 @@ class Board:
         frames that end meanwhile reach its controller on time."""
         self._stall_at = (t, t_states)
 
+    def hang_at(self, t: int, pc: int) -> None:
+        """A fault: the main line runs away into the loop at ``pc`` (its interrupts still on)
+        from the first instruction boundary at or after T-state ``t`` where the main line
+        runs with interrupts enabled (so not inside a handler): the interrupts go on being
+        served, the main line's work (the tick, the watchdog's kick) stops."""
+        self._hang_at = (t, pc)
+
     def reset(self) -> None:
         """Board reset: CPU and CAN controller; RAM keeps its contents (as static RAM does)."""
         self.resets += 1
@@ -374,12 +382,18 @@ class Board:
                 self.stall(self._stall_at[1])
                 self._stall_at = None
                 continue
+            if self._hang_at is not None and core.t >= self._hang_at[0] and core.accepts() \
+                    and self._open is None:
+                core.jump(self._hang_at[1], core.sp, interrupts=True)
+                self._hang_at = None
             self._service()
             if self._try_interrupt():
                 continue
             nxt = min(self._next_edge, t_end)
             if self._stall_at is not None:
                 nxt = min(nxt, self._stall_at[0])
+            if self._hang_at is not None and core.t < self._hang_at[0]:
+                nxt = min(nxt, self._hang_at[0])
             if self._arrivals:
                 nxt = min(nxt, self._arrivals[0][0])
             if self._tx_irq_armed:

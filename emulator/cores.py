@@ -103,8 +103,9 @@ class Core(ABC):
         """The /RESET line: PC 0, interrupts off."""
 
     @abstractmethod
-    def jump(self, pc: int, sp: int) -> None:
-        """Continue at ``pc`` with stack ``sp``, interrupts disabled, not halted."""
+    def jump(self, pc: int, sp: int, interrupts: bool = False) -> None:
+        """Continue at ``pc`` with stack ``sp``, not halted, interrupts disabled (enabled with
+        ``interrupts``)."""
 
     @property
     @abstractmethod
@@ -283,12 +284,11 @@ class CppCore(Core):
         self._sync()
         return ok
 
-    def jump(self, pc: int, sp: int) -> None:
-        """Continue at ``pc`` with stack ``sp``, interrupts disabled, not halted."""
+    def jump(self, pc: int, sp: int, interrupts: bool = False) -> None:
         self._halt_end()
         m = self.m
         m.pc, m.sp = pc, sp
-        m.iff1 = m.iff2 = 0
+        m.iff1 = m.iff2 = int(interrupts)
         m.halted = False
 
     def reset(self) -> None:
@@ -386,11 +386,11 @@ class PyCore(Core):
         self.t += cpu.step()
         return True
 
-    def jump(self, pc: int, sp: int) -> None:
+    def jump(self, pc: int, sp: int, interrupts: bool = False) -> None:
         self._halt_end()
         cpu = self.cpu
         cpu.pc, cpu.sp = pc, sp
-        cpu.iff1 = cpu.iff2 = False
+        cpu.iff1 = cpu.iff2 = interrupts
         cpu.halted = False
 
     def reset(self) -> None:

@@ -177,9 +177,24 @@ class AxisConstants:
         """The tick time (PORT_TICK_TIME, 16 T units) after which an armed axis stops waiting
         for the other axes' partials and finishes the tick on the safe set: the budget less
         what the rest of the tick needs (safety.PART_RESERVE_T)."""
-        from .safety import PART_RESERVE_T
+        return max(1, ((self.deadline_period_t or self.budget_t) - self.part_reserve_t) // 16)
 
-        return max(1, ((self.deadline_period_t or self.budget_t) - PART_RESERVE_T) // 16)
+    @property
+    def part_reserve_t(self) -> int:
+        """What the rest of a tick may take after the partial deadline: the output stage
+        (safety.PART_RESERVE_T) and, with the local loop, its coefficients and every
+        correction that can fall in that time."""
+        from .safety import LOCAL_COEF_T, LOCAL_ISR_T, PART_RESERVE_T
+
+        if not self.local_n:
+            return PART_RESERVE_T
+        step = 16 * self.local_step_16t
+        reserve = PART_RESERVE_T + LOCAL_COEF_T
+        while True:
+            need = PART_RESERVE_T + LOCAL_COEF_T + -(-reserve // step) * LOCAL_ISR_T
+            if need <= reserve:
+                return reserve
+            reserve = need
 
     @property
     def local_step_16t(self) -> int:

@@ -99,9 +99,16 @@ def cmd_run(args: argparse.Namespace) -> int:
                          "--engine rig)")
     if getattr(args, "vcd_to", None) is not None and args.vcd_to <= args.vcd_from:
         raise UsageError(f"--vcd-to {args.vcd_to} must be after --vcd-from {args.vcd_from}")
+    fault_k = None
+    if args.scenario in FAULTS and args.stiffness is not None:  # the base move's stiffness
+        ks = parse_floats(args.stiffness, "--stiffness")
+        if len(ks) != 1 or ks[0] < 0:
+            raise UsageError("--stiffness with a fault: one isotropic value ≥ 0, N/m")
+        fault_k, args.stiffness = ks[0], None
     if (args.stiffness is not None or args.damping is not None
             or args.error_limit is not None) and args.scenario not in SCENARIOS:
-        raise UsageError("--stiffness/--damping/--error-limit apply to figure3, contact and free")
+        raise UsageError("--damping/--error-limit apply to figure3, contact and free "
+                         "(--stiffness too, and one value to a fault's base move)")
     if args.stiffness is not None:
         args.stiffness = stiffness_matrix(parse_floats(args.stiffness, "--stiffness"))
     _exact_on_rig(args)
@@ -119,7 +126,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         report = experiments.compare(opts)
         text = experiments.format_compare
     elif args.scenario in FAULTS:
-        report = run_fault(args.scenario, rate_hz=args.rate, seed=args.seed, exact=args.exact)
+        from impctl.protocol.codec import CommandError
+
+        from .faults import BASE_K
+
+        try:
+            report = run_fault(args.scenario, rate_hz=args.rate, seed=args.seed,
+                               exact=args.exact,
+                               stiffness=BASE_K if fault_k is None else fault_k)
+        except CommandError as e:
+            raise UsageError(str(e)) from None
         text = format_fault
     else:
         from impctl.protocol.codec import CommandError

@@ -28,12 +28,20 @@ from .scenario_runner import run_rig
 FAULT_AT_S = 1.0
 FLOOD_S = 0.5
 CORRUPT_FRACTION = 0.1
-def base_scenario() -> scenarios.Scenario:
+BASE_K = 150.0
+"""N/m: the base move's stiffness unless told (``run_fault(..., stiffness=)``)."""
+
+
+def base_scenario(stiffness: float = BASE_K) -> scenarios.Scenario:
     """A slow move across the workspace, its equilibrium stepped every 0.1 s (so commands
-    keep flowing), so that a fault strikes an arm in motion."""
+    keep flowing), so that a fault strikes an arm in motion; isotropic ``stiffness`` (N/m),
+    b = 40 N·s/m, the error clamp 0.04 m (or what the stiffness may pull)."""
+    from impctl.protocol.limits import KE_MAX
+
     start = np.array([0.60, -0.20, 0.80])
     end = np.array([0.75, 0.20, 0.65])
-    cmd = ImpedanceCommand(x0=start, k=isotropic(150.0), b=isotropic(40.0), error_limit=0.04)
+    cmd = ImpedanceCommand(x0=start, k=isotropic(stiffness), b=isotropic(40.0),
+                           error_limit=min(0.04, KE_MAX / max(stiffness, 1e-9)))
     steps = 20
     moves = tuple((0.1 * i, start + (end - start) * i / steps) for i in range(1, steps + 1))
     return scenarios.Scenario("fault", start, cmd, duration_s=2.5, moves=moves)
@@ -177,6 +185,20 @@ class Overrun(Fault):
             self.injected += 1
 
 
+class Stall(Fault):
+    """Axis 2's main line runs away into a loop (its interrupts still served): the full law
+    stops, the local loop goes on alone on its last base (damping only once it is two periods
+    old), nothing kicks the watchdog, which resets the board; it boots on the safe set."""
+
+    reason = safety.SAFE_BOOT
+    safe_torque_held = False  # (as a reboot: the torque check is not applied)
+
+    def strike(self, rig, sup, k: int) -> None:
+        if k == self.fault_tick:
+            rig.boards[2].hang_at(rig.t + rig.budget_t // 8, rig.fw.image.symbols["tc_halt"])
+            self.injected += 1
+
+
 class SecondSupervisor(Fault):
     """Another supervisor's heartbeat every period, a quarter period after the first's, with
     its own COUNTER."""
@@ -194,7 +216,7 @@ class SecondSupervisor(Fault):
 FAULTS: dict[str, type[Fault]] = {
     "supervisor-loss": SupervisorLoss, "stale-state": StaleState, "partial-loss": PartialLoss,
     "corrupt": Corrupt, "replay": Replay, "flood": Flood, "reboot": Reboot,
-    "overrun": Overrun, "second-supervisor": SecondSupervisor}
+    "overrun": Overrun, "second-supervisor": SecondSupervisor, "stall": Stall}
 """The fault scenarios by name (``impctl run NAME``), in the order of the table."""
 
 
@@ -211,14 +233,14 @@ def _status_ticks(rig) -> dict[int, list[tuple[int, dict]]]:
 
 
 def run_fault(kind: str, rate_hz: int = DEFAULT_RATE_HZ, seed: int = 0,
-              exact: bool = False) -> dict:
+              exact: bool = False, stiffness: float = BASE_K) -> dict:
     """Run the base move on the rig with fault ``kind`` from FAULT_AT_S and report detection
     (from the axes' status frames), the arm's peak speed and force after the fault, the frames
     rejected by reason, and whether anything invalid was accepted; ``exact``: on the rig's
     exact lockstep (``Rig.exact``)."""
     if kind not in FAULTS:
         raise ValueError(f"unknown fault {kind!r}: choose from {', '.join(FAULTS)}")
-    sc = base_scenario()
+    sc = base_scenario(stiffness)
     inj = FAULTS[kind](rate_hz, seed)
     r = run_rig(sc, rate_hz=rate_hz, fault=inj, exact=exact)
     rig, sup = r.rig, r.supervisor
@@ -273,6 +295,7 @@ def run_fault(kind: str, rate_hz: int = DEFAULT_RATE_HZ, seed: int = 0,
         forces.append(float(np.linalg.norm(np.linalg.lstsq(j.T, net, rcond=None)[0])))
     return {
         "scenario": kind, "rate_hz": rate_hz, "seed": seed, "fault_at_s": FAULT_AT_S,
+        "stiffness_n_per_m": stiffness,
         "detected": detected, "detection_latency_ticks": latency,
         "safe_state_ticks": safe_ticks, "peak_speed_mps": peak_speed,
         "peak_force_n": max(forces), "accepted_invalid": accepted_invalid,

@@ -53,6 +53,9 @@ class Supervisor:
     _act: dict[int, int] | None = None
     """Per axis, its commit count when the last activation went out."""
     _behind: int = 0
+    _arming: bool = False
+    """An armed set is on its way: no other set follows until every axis has committed it
+    (then the activation that heartbeat carries makes them adopt it, not a later set)."""
     _seen: tuple = ()
     """The axes' commit counts at the last period (progress resets the lag)."""
     _axis_seq: int | None = None
@@ -134,10 +137,14 @@ class Supervisor:
             self._send(self.enc.frames(armed, full=True))
             self.rearms += bool(rebooted)
             self.safe.clear()
+            self._arming = True
         elif self._lagging():
             self.rig.send([can.Message(arbitration_id=self._ping, data=b"\0",
                                        is_extended_id=False)])
             self._behind = 0
+            return
+        elif self._arming:  # the armed set alone, until committed (this heartbeat activates it)
+            self._arming = self._in_flight() > 0
             return
         elif self._in_flight() >= IN_FLIGHT:
             return  # the newest command goes out once the axes hold an earlier one

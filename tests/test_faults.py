@@ -11,7 +11,8 @@ from impctl.host.cli import main
 from impctl.host.faults import FAULTS, run_fault
 
 SAFE_STATE_FAULTS = {"supervisor-loss": 3, "stale-state": 3, "partial-loss": 0, "flood": 3,
-                     "overrun": 2, "reboot": 1, "second-supervisor": safety.HB_BREAKS}
+                     "overrun": 2, "reboot": 1, "second-supervisor": safety.HB_BREAKS,
+                     "stall": 4}  # (the watchdog's two periods, then the boot)
 
 
 @pytest.mark.parametrize("kind", FAULTS)
@@ -24,7 +25,7 @@ def test_every_fault_is_detected_and_nothing_invalid_accepted(kind):
         assert r["safe_state_ticks"] is not None and r["safe_state_ticks"] <= 2
     else:  # corrupted and replayed commands are rejected, not obeyed
         assert sum(r["rejected"].values()) > 0
-    if kind == "reboot":  # the supervisor re-arms the axis that rebooted
+    if kind in ("reboot", "stall"):  # the supervisor re-arms the axis that rebooted
         assert r["rearms"] >= 1 and all(not a["safe_at_end"] for a in r["axes"].values())
     if kind == "supervisor-loss":
         assert all(a["safe_at_end"] == ["heartbeat"] for a in r["axes"].values())
@@ -115,3 +116,15 @@ def test_one_broken_heartbeat_is_not_a_second_supervisor():
     h.poke("arm_req", b"\x08")
     h.run_ticks(2)
     assert safe() == {1: 0, 2: 0, 3: 0}
+
+
+def test_a_stalled_full_law_leaves_the_local_loop_on_damping_alone_then_the_watchdog():
+    """At 25 Hz (the local loop's design): axis 2's main line hangs, its interrupts served. Its
+    corrections go on on the last base, and from two periods of age on by damping alone (its
+    stiffness coefficient taken as 0: the writes follow the velocity, not the offset); the
+    watchdog resets the board, which boots on the safe set and is re-armed; nothing invalid
+    accepted."""
+    r = run_fault("stall", rate_hz=25)
+    assert r["detected"] and r["detection_latency_ticks"] <= 4 and r["rearms"] >= 1
+    assert r["accepted_invalid"] == 0
+    assert all(not a["safe_at_end"] for a in r["axes"].values())

@@ -11,7 +11,7 @@ from impctl.protocol.paramset import ParamSet
 
 s16 = st.integers(-32768, 32767)
 u16 = st.integers(0, 65535)
-DESIGNS = [(25, 8), (50, 4)]
+DESIGNS = [(25, 8), (25, 4)]  # (50 Hz + 4 does not fit: its partial deadline comes too early)
 
 
 def _boards() -> dict:

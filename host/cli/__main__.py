@@ -1,0 +1,7 @@
+"""``python -m impctl.host.cli``: the ``impctl`` command line."""
+
+import sys
+
+from . import main
+
+sys.exit(main())

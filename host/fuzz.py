@@ -16,9 +16,10 @@ import can
 import numpy as np
 from impctl.emulator.board import Board, BoardConfig
 from impctl.firmware import hardware as hw
-from impctl.firmware.acceptance import LIMITS, REASONS, Acceptor
+from impctl.firmware.acceptance import REASONS, Acceptor, limits
 from impctl.firmware.build import DEFAULT_RATE_HZ, cached
 from impctl.firmware.golden import ParamSet
+from impctl.firmware.safety import LOCAL_ISR_T
 from impctl.protocol import dbc
 from impctl.protocol.codec import (
     ALIVE_MOD,
@@ -41,9 +42,10 @@ KINDS = ("random", "command_random", "bit_flip", "out_of_range", "replay", "wron
          "remote", "bad_seq", "partial_set", "valid_set", "joint_state", "partial")
 WEIGHTS = (0.17, 0.14, 0.16, 0.12, 0.1, 0.05, 0.03, 0.03, 0.02, 0.06, 0.06, 0.06)
 EDGE_CLEAR_T = 2000
-"""A partial is delivered no closer than this to a timer edge, before or after it: the tick's
-start (which the edge's interrupt only requests) clears the partials taken and ages the
-states, and the golden model reads both before the frame arrives."""
+"""A partial is delivered no closer than this to a timer edge, before or after it (and, with
+the local loop, its correction's LOCAL_ISR_T more: that interrupt runs at the edge before the
+tick starts): the tick's start (which the edge's interrupt only requests) clears the partials
+taken and ages the states, and the golden model reads both before the frame arrives."""
 
 
 def _valid_sets() -> list[ParamSet]:
@@ -69,17 +71,18 @@ def commands_done(board: Board, sym: dict[str, int], limit_t: int = 2_000_000) -
 
 class Fuzzer:
     def __init__(self, seed: int | list[int] = 0, core: str = "z80", node: int = 1,
-                 gap_t: int = 6000) -> None:
+                 gap_t: int = 6000, rate_hz: int = DEFAULT_RATE_HZ) -> None:
         self.gap_t = gap_t
         self._last_t = 0
         self.rng = np.random.default_rng(seed)
-        self.fw = cached("axis", DEFAULT_RATE_HZ)
+        self.fw = cached("axis", rate_hz)  # the rate's design (25 Hz: the local loop)
+        self.lim = limits(rate_hz)
         self.sym = self.fw.image.symbols
         self.board = Board(self.fw.rom, BoardConfig(node_id=node, rate_hz=self.fw.rate_hz,
                                                     core=core))
         self.board.run_until(20_000)  # past init
         self.golden = Acceptor(cmd_base=dbc.message("CMD_X0").frame_id,
-                               commit_id=dbc.message("COMMIT").frame_id)
+                               commit_id=dbc.message("COMMIT").frame_id, rate_hz=rate_hz)
         self.enc = Encoder()
         self.sets = _valid_sets()
         self._valid_bytes = {p.to_bytes() for p in self.sets}
@@ -217,11 +220,13 @@ class Fuzzer:
         tick, its states' ages and the set in use at that moment (kept clear of a timer
         edge)."""
         b, rd, sym = self.board, self.board.read_ram, self.sym
+        # with the local loop, its correction at the edge comes before the tick starts
+        clear = EDGE_CLEAR_T + (LOCAL_ISR_T if self.fw.local_n else 0)
         since = b.t - (b.next_edge - b.config.budget_t)
-        if b.next_edge - b.t < EDGE_CLEAR_T:
-            b.run_until(b.next_edge + EDGE_CLEAR_T)
-        elif since < EDGE_CLEAR_T:
-            b.run_until(b.t + EDGE_CLEAR_T - since)
+        if b.next_edge - b.t < clear:
+            b.run_until(b.next_edge + clear)
+        elif since < clear:
+            b.run_until(b.t + clear - since)
         tick = rd(sym["tick_count"], 1)[0]
         if tick != self.part_tick:  # a new tick: no share taken yet
             self.part_tick, self.part_have = tick, set()
@@ -257,18 +262,19 @@ class Fuzzer:
     def _out_of_range(self, base: int) -> can.Message:
         """A record with one value beyond its limit, correctly sealed for the pending set."""
         rng = self.rng
-        bad = {1: [(0, -1), (0, LIMITS["K_ROW"] + 1)], 2: [(0, LIMITS["K_ROW"] + 1)],
-               3: [(0, LIMITS["B"] + 1), (1, 0), (1, LIMITS["ELIM"] + 1), (2, 8)],
-               4: [(2, LIMITS["F"] + 1), (0, -LIMITS["F"] - 1)],
-               6: [(0, LIMITS["IOTA_MIN"] - 1), (1, LIMITS["GAIN"] + 1), (1, -1)],
-               8: [(0, LIMITS["IOTA_MAX"] + 1), (1, 5000)],
-               9: [(0, LIMITS["RL"] + 1), (1, LIMITS["TL"] + 1)]}
+        lim = self.lim
+        bad = {1: [(0, -1), (0, lim["K_ROW"] + 1)], 2: [(0, lim["K_ROW"] + 1)],
+               3: [(0, lim["B"] + 1), (1, 0), (1, lim["ELIM"] + 1), (2, 8)],
+               4: [(2, lim["F"] + 1), (0, -lim["F"] - 1)],
+               6: [(0, lim["IOTA_MIN"] - 1), (1, lim["GAIN"] + 1), (1, -1)],
+               8: [(0, lim["IOTA_MAX"] + 1), (1, 5000)],
+               9: [(0, lim["RL"] + 1), (1, lim["TL"] + 1)]}
         k = int(rng.choice(list(bad)))
         field, value = bad[k][int(rng.integers(0, len(bad[k])))]
         rec = list(self.sets[0].records()[k])
         rec[field] = value
         if k in (6, 8) and field == 1 and value == 5000:
-            rec[0] = LIMITS["IOTA_MIN"]  # in range on its own, but the peak force is not
+            rec[0] = lim["IOTA_MIN"]  # in range on its own, but the peak force is not
         payload = b"".join((v & 0xFFFF).to_bytes(2, "little") for v in rec)
         return self._seal(base + k, payload)
 
@@ -394,9 +400,9 @@ FUZZ_CHUNK = 10_000
 generator (seed, j), so the merged counts are the same for any number of workers."""
 
 
-def _fuzz_chunk(item: tuple[int, int, int, str]) -> dict:
-    seed, j, frames, core = item
-    return Fuzzer([seed, j], core).run(frames)
+def _fuzz_chunk(item: tuple[int, int, int, str, int]) -> dict:
+    seed, j, frames, core, rate_hz = item
+    return Fuzzer([seed, j], core, rate_hz=rate_hz).run(frames)
 
 
 SUMMED = ("frames", "crashes", "accepted_invalid", "pc_outside_rom", "stack_overflow",
@@ -420,10 +426,11 @@ def merge(results: list[dict]) -> dict:
 
 def fuzz(frames: int, seed: int = 0, core: str = "z80", progress=None,
          workers: int | None = None, scheduler: str | None = None,
-         chunk: int = FUZZ_CHUNK) -> dict:
+         chunk: int = FUZZ_CHUNK, rate_hz: int = DEFAULT_RATE_HZ) -> dict:
     """``frames`` fuzz frames to axis boards in chunks of ``chunk`` (a fresh board each), on
-    ``workers`` processes (default every core) or a Dask ``scheduler``."""
-    items = [(seed, j, min(chunk, frames - j * chunk), core)
+    ``workers`` processes (default every core) or a Dask ``scheduler``, the firmware built for
+    ``rate_hz`` (its design: at 25 Hz the local loop)."""
+    items = [(seed, j, min(chunk, frames - j * chunk), core, rate_hz)
              for j in range(-(-frames // chunk))]
     done = None if progress is None else \
         (lambda k, _n: progress(min(k * chunk, frames), frames))

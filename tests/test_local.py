@@ -136,3 +136,14 @@ def test_a_stiff_contact_presses_as_the_float_law_does(capsys):
     assert main([*args, "--error-limit", "0.1"]) == 2
     assert "error limit: 0.1 m with a row of |K| of 3000 N/m pulls 300 N" in \
         capsys.readouterr().err
+
+
+def test_the_fuzzer_finds_the_local_loop_build_equal_to_golden():
+    """impctl fuzz --rate 25: random, mutated and replayed frames to a board of the local
+    loop's design, checked after every one against the golden models (its correction at the
+    edge delays the tick's start: the partials are kept clear of that too)."""
+    from impctl.host.fuzz import Fuzzer
+
+    r = Fuzzer(seed=5, rate_hz=25).run(2000)
+    assert r["crashes"] == 0 and r["accepted_invalid"] == 0
+    assert r["mismatches_vs_golden"] == 0 and r["partials_taken"] > 0

@@ -98,7 +98,7 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
 
     r = fuzz.fuzz(args.frames, seed=args.seed, core=args.core,
                   progress=progress("fuzz"), workers=args.workers,
-                  scheduler=args.scheduler)
+                  scheduler=args.scheduler, rate_hz=args.rate)
     if args.json:
         print(json.dumps(r))
         return 0
@@ -260,6 +260,9 @@ def add_fuzz(sub) -> None:
     fz = sub.add_parser("fuzz", help="random and mutated frames to an axis board, checked")
     fz.add_argument("--frames", type=positive(int, "--frames", 0, 100_000_000), default=10_000)
     fz.add_argument("--seed", type=int, default=0)
+    fz.add_argument("--rate", type=positive(int, "--rate", 0, 300), default=DEFAULT_RATE_HZ,
+                    help="the control rate the firmware is built for (its design: at 25 Hz "
+                         "the local loop)")
     fz.add_argument("--core", choices=CORES, default="z80")
     fz.add_argument("--json", action="store_true")
     add_campaign_args(fz)

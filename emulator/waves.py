@@ -170,8 +170,10 @@ class Waves:
         the routines too (GTKWave). Returns both paths."""
         mag, unit, step = timescale(self.clock_hz, self.bitrate)
         per_t = Fraction(1, self.clock_hz) / step
-        t_end = self.t_to if self.t_to is not None else max(
-            [self._now(), *(f.end_t for f in self.frames)])
+        # to the window's end, or past it to the end of a frame still on the wire then (a
+        # decoder reads every frame whole)
+        t_end = max([self.t_to, *(f.end_t for f in self.frames)]) if self.t_to is not None \
+            else max([self._now(), *(f.end_t for f in self.frames)])
         comment = (f"impctl rig: {self.clock_hz} Hz CPUs (1 T-state = {per_t} steps of "
                    f"{mag} {unit}), CAN at {self.bitrate} bit/s; window T {self.t_from}.."
                    f"{t_end}")

@@ -15,11 +15,13 @@ from impctl.reference.impedance import OBSTACLE_PEAK_RATIO
 
 from . import dbc
 
-DEFAULT_RATE_HZ = 50
-"""The control rate firmware is built for unless told otherwise: every workload of `impctl
-cycles` fits its period, a whole parameter set arriving inside a tick included (32 793 T of
-40 000). 70 Hz fits the worst tick with a command frame (26 561 T of 28 571) but not a whole
-set, and leaves the command steps less of the period (docs/fixed-point.md)."""
+DEFAULT_RATE_HZ = 25
+"""The control rate firmware is built for unless told otherwise: the full law at 25 Hz with
+its fast local loop, eight corrections a tick (LOCAL_N_BY_RATE), the design that renders the
+most within the period (the busiest period with a command 80 % of it: `impctl cycles`; the rig
+holds K up to 8 000 N/m, where 50 Hz's whole law alone holds 600–800: docs/fixed-point.md).
+50 Hz runs the whole law alone (every workload fits, a whole set in a tick included); 70 Hz
+fits the worst tick with a command frame but not a whole set."""
 
 LOCAL_N_BY_RATE = {25: 8}
 """The design a build rate gets unless told otherwise: corrections per tick of the fast local

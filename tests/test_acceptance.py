@@ -135,20 +135,22 @@ def test_every_command_step_fits_the_guard_before_the_timer_edge():
     from impctl.emulator.profiler import Profiler
     from impctl.firmware.safety import CMD_STEP_T
 
-    board = Board(FW.rom, BoardConfig(node_id=2, rate_hz=5))  # long periods: steps never wait
+    # the build without the local loop: a step's own T-states, no correction interrupting it
+    fw = cached("axis", DEFAULT_RATE_HZ, local_n=0)
+    board = Board(fw.rom, BoardConfig(node_id=2, rate_hz=5))  # long periods: steps never wait
     board.run_until(20_000)
-    prof = Profiler(FW.routines, board.core)
+    prof = Profiler(fw.routines, board.core)
     enc = Encoder()
     for p in _valid_sets():
         for msg in enc.frames(p, full=True):
             board.deliver(msg)
             board.run_until(board.t + 8000)
-        commands_done(board, FW.image.symbols)
+        commands_done(board, fw.image.symbols)
     rep = prof.report()["cmd_step"]
     # ten records, the two hills' second steps and four COMMIT stages
     assert rep["calls"] == 16 * len(_valid_sets())
     assert rep["max_t"] <= CMD_STEP_T
-    assert board.read_ram(FW.image.symbols["commits"], 1)[0] == len(_valid_sets())
+    assert board.read_ram(fw.image.symbols["commits"], 1)[0] == len(_valid_sets())
 
 
 def test_a_hill_record_takes_two_steps_the_peak_check_in_the_second():

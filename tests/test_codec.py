@@ -75,7 +75,7 @@ def test_any_single_bit_flip_is_detected(frame_no, byte, bit):
 @pytest.mark.parametrize(
     "change, message",
     [
-        ({"k": np.diag([2000.0, 1.0, 1.0])}, "stiffness"),
+        ({"k": np.diag([9000.0, 1.0, 1.0])}, "stiffness"),
         ({"k": np.array([[1.0, 2, 0], [0, 1, 0], [0, 0, 1]])}, "symmetric"),
         ({"b": np.diag([1.0, 2.0, 3.0])}, "isotropic"),
         ({"b": isotropic(500.0)}, "damping"),

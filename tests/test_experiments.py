@@ -20,7 +20,9 @@ def test_conventional_servo_reaches_the_target_but_meets_the_invader():
     hit = 0
     for seed in range(5):
         sc = scenarios.figure3(seed)
-        traj = closedloop.run_float(sc, rate_hz=DEFAULT_RATE_HZ, latency=0.5,
+        # at 50 Hz, the rate the servo's gains are for (the whole law's rate without the
+        # local loop; the default 25 Hz design's fast loop has no float servo counterpart)
+        traj = closedloop.run_float(sc, rate_hz=50, latency=0.5,
                                     differenced_rates=True, controller=JointPD())
         s = closedloop.summarize(sc, traj)
         hit += s.collisions > 0  # it knows nothing of the invader
@@ -54,7 +56,7 @@ def test_run_writes_trajectory_log_cycles_plot_and_report(tmp_path, capsys):
 
 
 def test_compare_reports_both_controllers_side_by_side(capsys):
-    assert main(["run", "compare", "--engine", "float", "--json"]) == 0
+    assert main(["run", "compare", "--engine", "float", "--rate", "50", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     imp, conv = r["impedance"], r["conventional"]
     assert imp["collisions"] == 0 and conv["collisions"] > 0

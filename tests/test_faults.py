@@ -75,9 +75,11 @@ def test_safety_doc_states_the_constants_the_firmware_is_built_with():
     assert f"b = {safety.SAFE_B:g} N·s/m" in doc
     assert safety.SAFE_TORQUE_FRACTION == 0.25 and "a quarter of its torque range" in doc
     assert f"{safety.SAFE_RATE_LIMIT} DAC counts of change per tick" in doc
-    lim = domain.render_limits()
-    assert f"sums to at most the rate's limit ({lim.k_max:g} N/m at {lim.rate_hz} Hz)" in doc
-    assert f"**K ≤ {lim.k_max:g} N/m, b {lim.b_min:g}–{lim.b_max:g}**" in doc
+    lim = domain.render_limits()  # the default rate's staircase, as the doc states it
+    stair = ", ".join(f"{'K ' if i == 0 else ''}≤ {k:g} N/m at b {lo:g}–{hi:g}"
+                      for i, (lo, hi, k) in enumerate(lim.bands()))
+    assert f"at {lim.rate_hz} Hz the staircase, **{stair}**" in doc
+    assert f"the stiffest row times the error clamp pulls at most {domain.KE_MAX:g} N" in doc
 
 
 def test_one_broken_heartbeat_is_not_a_second_supervisor():

@@ -41,7 +41,8 @@ def test_interrupted_run_leaves_complete_readable_logs(tmp_path, sig):
     assert len(frames) > 50
     for m in frames:  # every frame decodes with our DBC
         db.decode_message(m.arbitration_id, bytes(m.data))
-    assert frames[-1].timestamp <= report["duration_s"] + 0.1
+    # the log stops with the run: its boot (a few periods before period 0) and one period
+    assert frames[-1].timestamp <= report["duration_s"] + 5 / report["rate_hz"]
     assert json.loads((out / "report.json").read_text())["interrupted"] == sig.name
 
 

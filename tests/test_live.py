@@ -74,8 +74,9 @@ def test_rig_follows_a_command_sent_on_the_virtual_bus():
 def test_send_refuses_bad_input_naming_the_flag(capsys):
     assert main(["send", "--target", "0.5,0.1", "--interface", "virtual"]) == 2
     assert "--target: expected 3 values" in capsys.readouterr().err
-    assert main(["send", "--target", "0.5,0.1,0.9", "--stiffness", "5000"]) == 2
-    k_max = render_limits(DEFAULT_RATE_HZ).k_max  # what the rig holds (impctl zwidth)
+    assert main(["send", "--target", "0.5,0.1,0.9", "--stiffness", "9000"]) == 2
+    # what the rig holds (impctl zwidth) at send's default damping, 40 N·s/m
+    k_max = render_limits(DEFAULT_RATE_HZ).k_max_at(40.0)
     assert f"must sum to ≤ {k_max:g} N/m" in capsys.readouterr().err  # names the limit
     assert main(["send", "--target", "0.5,0.1,0.9", "--obstacle", "0.6,0,0.8,0.01,10"]) == 2
     assert "radius" in capsys.readouterr().err
@@ -317,7 +318,7 @@ def test_live_rig_memory_stays_bounded_and_its_log_streams(tmp_path):
                        history=40)
     finally:
         bus.shutdown()
-    assert r.ticks == 300
+    assert r.ticks == round(6.0 * DEFAULT_RATE_HZ)
     assert max(sizes[-1].values()) == 40 and all(max(s.values()) <= 40 for s in sizes)
     assert sizes[-1]["frames"] == 40 and sizes[-1]["1.ticks"] == 40
     frames = list(can.CanutilsLogReader(str(log)))
@@ -419,7 +420,8 @@ def test_rig_and_monitor_survive_hostile_traffic_on_the_multicast_group():
     assert rig.returncode == 0 and mon.returncode == 0
     r, m = json.loads(r_out), json.loads(m_out)
     assert int(hostile.stdout) > 300
-    assert r["ticks"] == 300 and r["dropped"].get("undecodable", 0) > 50, r["dropped"]
+    assert r["ticks"] == round(6 * DEFAULT_RATE_HZ) and \
+        r["dropped"].get("undecodable", 0) > 50, r["dropped"]
     assert sum(m["dropped"].values()) > 50 and m["frames"] > 100, m["dropped"]
 
 
@@ -469,7 +471,8 @@ def test_send_takes_k_as_one_three_or_six_values(capsys):
     base = ["send", "--target", "0.5,0.1,0.9", "--interface", "virtual", "--channel", channel]
     assert main([*base, "--stiffness", "100,200"]) == 2
     assert "--stiffness: one, three or six values, got 2" in capsys.readouterr().err
-    assert main([*base, "--stiffness", "400,400,400,300,0,0"]) == 2  # row sum 700: refused
+    assert main([*base, "--stiffness", "4000,4000,4000,3000,0,0"]) == 2  # row sum 7000:
+    # refused at send's damping (40 N·s/m)
     assert "N/m" in capsys.readouterr().err
     for k in ("300", "300,200,100", "300,300,300,50,-20,10"):  # accepted, then no rig: 3
         assert main([*base, "--stiffness", k, "--timeout", "0.2"]) == 3

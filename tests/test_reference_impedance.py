@@ -169,7 +169,7 @@ def test_float_contact_force_within_5_percent():
 
 def test_float_twin_with_board_latency_and_differenced_rates():
     sc = scenarios.figure3(seed=0)
-    rate = DEFAULT_RATE_HZ
+    rate = 50  # the whole law alone (at 25 Hz figure3's K needs the local loop to hold)
     ideal = closedloop.run_float(sc, rate_hz=rate)
     same = closedloop.run_float(sc, rate_hz=rate, latency=0.0, differenced_rates=False)
     np.testing.assert_array_equal(np.array(ideal.x), np.array(same.x))

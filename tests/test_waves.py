@@ -266,13 +266,14 @@ def test_probes_follow_the_boards(tmp_path: Path) -> None:
 def test_busy_line_matches_the_tick_records(tmp_path: Path) -> None:
     """Between a tick's timer acknowledge and its tick-done write, the busy line is high for
     exactly the busy T-states the board recorded for that tick."""
-    run, dump, _ = _run("figure3", 0.12, tmp_path, boards=True, t_to_s=0.1)
+    window = 5 / DEFAULT_RATE_HZ  # five periods (and the boot before)
+    run, dump, _ = _run("figure3", window + 0.02, tmp_path, boards=True, t_to_s=window)
     per_t = Fraction(1, CLOCK_HZ) / dump.step_s
     board = run.rig.boards[2]
     busy = [(Fraction(t) / per_t, int(v)) for t, v in dump.signal("axis2.busy")]
     checked = 0
     for rec in board.ticks:
-        if rec.done_t is None or rec.done_t > round(0.1 * CLOCK_HZ) or rec.overrun:
+        if rec.done_t is None or rec.done_t > round(window * CLOCK_HZ) or rec.overrun:
             continue
         a, b = rec.start_t, rec.done_t
         high, level, at = 0, 1, a
@@ -294,11 +295,20 @@ def test_busy_line_matches_the_tick_records(tmp_path: Path) -> None:
 def readme_vcd(tmp_path_factory):
     """What the README's example ``impctl run figure3 --out out/ --vcd out/figure3.vcd
     --vcd-to 0.1`` writes (boards included): the dump of every signal, the two files' paths,
-    and the frames that ended in the window."""
+    and the frames that started in the window (one still on the wire at its end is written
+    whole)."""
+    from impctl.protocol.bustiming import frame_bits
+
     run, dump, paths = _run("figure3", 0.12, tmp_path_factory.mktemp("readme"), boards=True,
                             t_to_s=0.1)
+
+    def start(end: int, m) -> int:
+        bits = frame_bits(m.arbitration_id, bytes(m.data), remote=m.is_remote_frame,
+                          dlc=m.dlc)
+        return end - -(-bits * CLOCK_HZ // BITRATE)
+
     want = [m for end, _, m in sorted(run.rig.bus.frames, key=lambda e: e[0])
-            if end <= round(0.1 * CLOCK_HZ)]
+            if start(end, m) <= round(0.1 * CLOCK_HZ)]
     return dump, paths, want
 
 
@@ -330,7 +340,7 @@ def test_the_logic_file_is_what_sigrok_reads(readme_vcd) -> None:
     edges = [(t * dump.step_s, int(v)) for t, v in dump.signal("bus.can_rx")]
     got = decode_can(edges, Fraction(1, BITRATE))
     assert [(d.can_id, d.data, d.crc_ok) for d in got] == [
-        (m.arbitration_id, bytes(m.data), True) for m in want] and len(want) > 40
+        (m.arbitration_id, bytes(m.data), True) for m in want] and len(want) > 20
 
 
 @pytest.mark.skipif(shutil.which("sigrok-cli") is None,
@@ -405,21 +415,22 @@ def test_cycles_timeline_and_vcd(tmp_path: Path, capsys) -> None:
 
 
 def test_run_writes_vcd_and_timeline(tmp_path: Path, capsys) -> None:
-    """``impctl run free --vcd F --vcd-to 0.1 --out D``: the file holds the window only, the
-    run's outputs list it and the timeline; bad windows and engines are usage errors."""
+    """``impctl run free --vcd F --vcd-to 0.2 --out D``: the file holds the window only (and
+    the end of a frame still on the wire then), the run's outputs list it and the timeline;
+    bad windows and engines are usage errors."""
     import json
 
     from impctl.host.cli import main
 
     vcd, out = tmp_path / "free.vcd", tmp_path / "out"
-    assert main(["run", "free", "--duration", "0.2", "--vcd", str(vcd), "--vcd-to", "0.1",
+    assert main(["run", "free", "--duration", "0.3", "--vcd", str(vcd), "--vcd-to", "0.2",
                  "--out", str(out), "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert str(vcd) in r["files"] and str(out / "timeline.png") in r["files"]
     assert str(tmp_path / "free.full.vcd") in r["files"]
     dump = read_vcd(vcd)
     last = max(t for ch in dump.changes.values() for t, _ in ch)
-    assert last * dump.step_s <= Fraction(1, 10)
+    assert last * dump.step_s <= Fraction(2, 10) + Fraction(2, 10_000)  # (a frame < 0.2 ms)
     assert len(dump.signal("axis2.tick_done")) >= 4
     assert main(["run", "free", "--vcd", str(vcd), "--vcd-from", "0.2", "--vcd-to", "0.1"]) == 2
     assert "--vcd-to 0.1 must be after --vcd-from 0.2" in capsys.readouterr().err

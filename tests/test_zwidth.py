@@ -58,11 +58,12 @@ def test_acceptance_limits_come_from_the_measured_region() -> None:
     assert lim["K_ROW"] == round(LIM.k_max / FORMATS["k"].scale)
     sym = cached("axis", DEFAULT_RATE_HZ).image.symbols
     assert sym["LIM_K_ROW"] == lim["K_ROW"] and sym["LIM_B_MIN"] == lim["B_MIN"]
-    cmd = zwidth.trial_scenario(LIM.k_max, LIM.b_min, "free").command
+    k_low = LIM.k_max_at(LIM.b_min)  # the stiffest accepted with the least damping
+    cmd = zwidth.trial_scenario(k_low, LIM.b_min, "free").command
     validate(cmd)
     from dataclasses import replace
-    with pytest.raises(CommandError, match=f"≤ {LIM.k_max:g} N/m"):
-        validate(replace(cmd, k=isotropic(LIM.k_max + 1)))
+    with pytest.raises(CommandError, match=f"≤ {k_low:g} N/m"):
+        validate(replace(cmd, k=isotropic(k_low + 1)))
     with pytest.raises(CommandError, match=f"{LIM.b_min:g}..{LIM.b_max:g}"):
         validate(replace(cmd, b=isotropic(LIM.b_max + 1)))
     if LIM.b_min > 0:
@@ -125,27 +126,31 @@ def test_run_takes_stiffness_and_damping(capsys) -> None:
     """``impctl run contact --stiffness K --damping B`` with the stiffest accepted K normal to
     the wall presses with K·penetration within 2 %; outside the region it is refused with exit
     code 2 naming the limit."""
-    k = LIM.k_max
-    assert main(["run", "contact", "--stiffness", f"{k:g},400,400", "--damping",
-                 f"{max(LIM.b_min, 40.0 if LIM.b_max >= 40 else LIM.b_max):g}", "--json"]) == 0
+    b = max(LIM.b_min, 40.0 if LIM.b_max >= 40 else LIM.b_max)
+    k = min(LIM.k_max_at(b), 1000.0)  # (stiffer: the wall's own stiffness in series)
+    elim = min(0.1, domain.KE_MAX / k)
+    assert main(["run", "contact", "--stiffness", f"{k:g},400,400", "--damping", f"{b:g}",
+                 "--error-limit", f"{elim:g}", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert r["force_error"] < 0.02 and r["expected_force_n"] == pytest.approx(k * 0.02, 0.05)
-    assert main(["run", "contact", "--stiffness", f"{k + 50:g}"]) == 2
-    assert f"≤ {k:g} N/m" in capsys.readouterr().err
+    top = LIM.k_max_at(b)
+    assert main(["run", "contact", "--stiffness", f"{top + 50:g}", "--damping", f"{b:g}",
+                 "--error-limit", "0.01"]) == 2
+    assert f"≤ {top:g} N/m" in capsys.readouterr().err
     assert main(["run", "free", "--damping", f"{LIM.b_max + 5:g}"]) == 2
     assert "damping" in capsys.readouterr().err
 
 
 def test_encoder_validates_at_its_rate() -> None:
     """The supervisor's encoder holds a command to the limits of the rate its axes run at:
-    what the rig holds at 25 Hz with its local loop and not at the default rate's whole law
-    is refused for axes at the default rate."""
-    slow = domain.render_limits(25)
-    assert slow.k_max > LIM.k_max and slow.b_max > LIM.b_max
+    what the rig holds at 25 Hz with its local loop and not with 50 Hz's whole law is refused
+    for 50 Hz axes."""
+    slow, whole = domain.render_limits(25), domain.render_limits(50)
+    assert slow.k_max > whole.k_max and slow.b_max > whole.b_max
     cmd = zwidth.trial_scenario(slow.k_max, slow.b_max, "free").command
     assert len(Encoder(rate_hz=25).command(cmd)) == 11
-    with pytest.raises(CommandError, match=f"at {DEFAULT_RATE_HZ} Hz"):
-        Encoder(rate_hz=DEFAULT_RATE_HZ).command(cmd)
+    with pytest.raises(CommandError, match="at 50 Hz"):
+        Encoder(rate_hz=50).command(cmd)
 
 
 def test_new_limits_name_the_scenarios_they_would_refuse() -> None:

@@ -87,13 +87,13 @@ def test_the_firmware_refuses_damping_below_the_region() -> None:
         assert not acceptance.record_within_limits(k, low)
 
 
-@pytest.mark.parametrize("rate", sorted({DEFAULT_RATE_HZ, 70, 25}))
+@pytest.mark.parametrize("rate", sorted({DEFAULT_RATE_HZ, 25, 50, 70}))
 @pytest.mark.parametrize("case", zwidth.CASES)
 def test_accepted_corners_are_held_on_the_rig(case: str, rate: int) -> None:
     """Every corner of what the firmware accepts, sent over the bus to the rig: the stiffest
     accepted K of each damping band with the band's least and most damping, and no stiffness
-    with either — at the default rate, at 70 Hz (the fastest the whole law fits with a
-    margin) and at 25 Hz (the local loop's staircase): every one is held."""
+    with either — at 25 Hz (the default: the local loop's staircase), at 50 Hz (the whole law
+    alone) and at 70 Hz (the fastest the whole law fits with a margin): every one is held."""
     lim = domain.render_limits(rate)
     assert lim.measured_rate_hz == rate
     for lo, hi, k_max in lim.bands():

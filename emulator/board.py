@@ -121,6 +121,8 @@ class Board:
         """Compare matches while the previous VEC_CMP request was still unserved."""
         self.cmp_history: list[int] = []
         """The T-state of every compare match (the fast loop's samples are due then)."""
+        self.cmp_taken: list[int] = []
+        """The T-state at which the CPU took each VEC_CMP (its handler began)."""
         self.enc_reads: list[int] = []
         """The T-state of every encoder latch (PORT_ENC_LO read): when the firmware sampled."""
         self.edge_halted: list[tuple[int, int]] = []
@@ -369,6 +371,7 @@ class Board:
             # a further request while one is queued merges into it (an overrun, counted)
         elif vec == hw.VECTORS["VEC_CMP"]:
             self._cmp_pending = False
+            self.cmp_taken.append(t0)
         elif vec == hw.VECTORS["VEC_CAN_TX"]:
             self.can.tx_done_pending = False
         return True
@@ -424,8 +427,21 @@ class Board:
         """Forget all but the last ``keep`` entries of every history this board keeps (DAC
         writes, frames sent, tick records, faults): a board that runs for days."""
         for history in (self.dac_history, self.sent, self.ticks, self.faults, self.cmp_history,
-                        self.edge_halted, self.enc_reads):
+                        self.cmp_taken, self.edge_halted, self.enc_reads):
             del history[:-keep]
+
+    def cmp_writes(self) -> list[tuple[int, int]]:
+        """(taken, index in dac_history) of each DAC write a VEC_CMP handler made: its first
+        write after the CPU took it (a handler that runs with interrupts off writes before
+        anything else can); a handler that wrote nothing (a sample alone) has none."""
+        writes = [t for t, _ in self.dac_history]
+        out = []
+        for k, a in enumerate(self.cmp_taken):
+            i = bisect.bisect_left(writes, a)
+            nxt = self.cmp_taken[k + 1] if k + 1 < len(self.cmp_taken) else None
+            if i < len(writes) and (nxt is None or writes[i] < nxt):
+                out.append((a, i))
+        return out
 
     def period_busy(self, since_t: int = 0) -> list[int]:
         """Busy T-states of every whole period from the edge at or after ``since_t``: the

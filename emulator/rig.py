@@ -13,7 +13,6 @@ python-can bus for monitors.
 
 from __future__ import annotations
 
-import bisect
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,15 +23,13 @@ import numpy as np
 from impctl.firmware.build import DEFAULT_RATE_HZ, Build, cached
 from impctl.firmware.formats import FORMATS, to_q
 from impctl.firmware.golden import STIFF_AXIS
-from impctl.firmware.hardware import CLOCK_HZ, DAC_ZERO, VECTORS
+from impctl.firmware.hardware import CLOCK_HZ, DAC_ZERO
 from impctl.protocol.dbc import AXES
 from impctl.reference.params import DEFAULT_ARM, ArmParams
 from impctl.reference.plant import Plant
 
 from .board import Board, BoardConfig
 from .bus import SUPERVISOR, BusModel
-
-VEC_CMP = VECTORS["VEC_CMP"]
 
 
 def to_counts(q: np.ndarray) -> tuple[int, int, int]:
@@ -79,11 +76,6 @@ class Rig:
             b.on_transmit = lambda msg, t, n=node: self.bus.submit(n, msg, t)
             self.boards[node] = b
         self.bus.nodes = self.boards
-        self.cmp_taken: dict[int, list[int]] = {node: [] for node in AXES}
-        """When each board took its compare interrupts (the local loop's samples)."""
-        for node, b in self.boards.items():
-            b.irq_listeners.append(lambda t, vec, n=node: self.cmp_taken[n].append(t)
-                                   if vec == VEC_CMP else None)
         self.order = (STIFF_AXIS, *(n for n in AXES if n != STIFF_AXIS))
         """The order the boards run each slice in: the stiffness axis first. Its partial force
         is the last share of a tick to be sent (about 18 600 T after the edge at 70 Hz) and
@@ -260,14 +252,8 @@ class Rig:
             events: list[tuple[int, int, str, int]] = []  # (t, order, kind, k)
             for t in b.enc_reads:
                 events.append((t, 0, "sample", ((t - self.t0) % self.budget_t) // step))
-            taken = sorted(self.cmp_taken[node])
-            writes = [t for t, _ in b.dac_history]
-            own = set()
-            for a in taken:  # the interrupt's write is the first after it takes the CPU
-                i = bisect.bisect_left(writes, a)
-                if i < len(writes) and self.fw.local_n:
-                    own.add(i)
-            for i, t in enumerate(writes):
+            own = {i for _, i in b.cmp_writes()} if self.fw.local_n else set()
+            for i, (t, _) in enumerate(b.dac_history):
                 k = ((t - self.t0) % self.budget_t) // step if i in own else -1
                 events.append((t, 1, "write", k))
             for t, _, kind, k in sorted(events):

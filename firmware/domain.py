@@ -37,18 +37,20 @@ def fit_to(p: golden.ParamSet, lim: RenderLimits) -> golden.ParamSet:
     error clamp to what that stiffness may pull (KE_MAX): a set the firmware built for that
     rate accepts (what a sample of the arithmetic domain may exceed)."""
     p.b = max(math.ceil(lim.b_min / B_LSB), min(math.floor(lim.b_max / B_LSB), p.b))
-    (k11, k22, k33), (k12, k13, k23) = p.k_diag, p.k_off
-    rows = (abs(k11) + abs(k12) + abs(k13), abs(k12) + abs(k22) + abs(k23),
-            abs(k13) + abs(k23) + abs(k33))
     top = math.floor((lim.k_max_at(p.b * B_LSB) or 0.0) / K_LSB)
-    if max(rows) > top:
-        f = top / max(rows)
+    if max(_row_sums(p)) > top:
+        f = top / max(_row_sums(p))
         p.k_diag = tuple(int(v * f) for v in p.k_diag)
         p.k_off = tuple(int(v * f) for v in p.k_off)
-        rows = tuple(int(v * f) + 3 for v in rows)  # (an upper bound after the truncation)
-    if max(rows) * p.elim * K_LSB * ELIM_LSB > KE_MAX:
-        p.elim = max(1, math.floor(KE_MAX / (max(rows) * K_LSB * ELIM_LSB)))
+    row = max(_row_sums(p))
+    if row * p.elim * K_LSB * ELIM_LSB > KE_MAX:
+        p.elim = max(1, math.floor(KE_MAX / (row * K_LSB * ELIM_LSB)))
     return p
+
+
+def _row_sums(p: golden.ParamSet) -> tuple[int, int, int]:
+    """Σ|k_ij| of each row of the set's K, counts."""
+    return tuple(sum(abs(k) for k in row) for row in p.k_matrix())
 
 
 @dataclass

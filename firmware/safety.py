@@ -40,9 +40,9 @@ PART_RESERVE_T = 7000
 """T-states kept after the partial-force deadline for the rest of the tick (the output stage,
 the DAC write, AXIS_STATUS): the deadline is the tick budget less this (and, with the local
 loop, less LOCAL_COEF_T and the corrections that fall in what is kept)."""
-LOCAL_COEF_T = 10_000
-"""T-states the local loop's coefficients may take after the deadline (local_coef: 4 600 to
-6 600 T measured on the states tried, more for a full K with no component clamped)."""
+LOCAL_COEF_T = 17_000
+"""T-states the local loop's coefficients may take after the deadline (local_coef: at most
+16 766 T measured, on axis 2 for a full K with no component clamped; tests/test_local.py)."""
 LOCAL_ISR_T = 3_100
 """T-states one correction's interrupt takes (isr_local: 2 700 to 2 905 T from its sample to
 its DAC write measured by impctl cycles, 3 075 T called whole)."""

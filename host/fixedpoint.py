@@ -3,7 +3,6 @@ model and the float law, and its T-states per tick on the emulated boards."""
 
 from __future__ import annotations
 
-import bisect
 import math
 
 import can
@@ -68,7 +67,7 @@ def float_correction(axis: int, s: domain.Sample, c: golden.AxisConstants, base:
     ``base`` (DAC counts) at the sample's state, for an offset of ``dq_s`` encoder counts from
     its sample and a velocity difference ``d`` (counts per tick), DAC counts, limited."""
     from impctl.reference.command import ImpedanceCommand, isotropic
-    from impctl.reference.locallaw import local_coefficients
+    from impctl.reference.locallaw import LocalModel, correction, local_coefficients
 
     from .twins import FIRMWARE_TERMS
 
@@ -80,7 +79,13 @@ def float_correction(axis: int, s: domain.Sample, c: golden.AxisConstants, base:
     kappa, beta = local_coefficients(cmd, s.q, DEFAULT_ARM, FIRMWARE_TERMS)
     enc = FORMATS[("theta", "phi", "r")[axis - 1]].scale
     per_nm = hw.DAC_ZERO / DEFAULT_ARM.torque_limits[axis - 1]
-    out = base - (kappa[axis - 1] * dq_s * enc + beta[axis - 1] * d * enc * c.rate_hz) * per_nm
+    moved = np.zeros(3)
+    moved[axis - 1] = dq_s * enc  # the offset from the base's sample, and the velocity's
+    faster = np.zeros(3)
+    faster[axis - 1] = d * enc * c.rate_hz  # difference (counts a tick to rad/s, m/s)
+    still = np.zeros(3)
+    out = base + correction(LocalModel(still, still, still, kappa, beta), moved,
+                            faster)[axis - 1] * per_nm
     tl = max(0, min(2047, p.torque_limit))
     return max(-tl, min(tl, out))
 
@@ -234,10 +239,6 @@ def _run_workload(fw, wl: str, s: domain.Sample, period_t: int, ticks: int, core
     waveforms (:class:`~impctl.emulator.waves.Waves`)."""
     h = BoardsOnBus(fw, core, period_t=period_t, clock_hz=clock_hz, hb_offset_t=hb_offset_t)
     prof = Profiler(fw.routines, h.boards[PROFILED_AXIS].core)
-    cmp_taken: dict[int, list[int]] = {n: [] for n in h.boards}
-    for n, b in h.boards.items():  # when each board took its compare interrupts
-        b.irq_listeners.append(lambda t, vec, n=n: cmp_taken[n].append(t)
-                               if vec == hw.VECTORS["VEC_CMP"] else None)
     h.run_until(period_t // 2)  # boot: init runs, then the CPUs halt
     h.set_params(s.params)
     enc = Encoder()
@@ -282,7 +283,7 @@ def _run_workload(fw, wl: str, s: domain.Sample, period_t: int, ticks: int, core
         during = [sum(1 for e in cmd_ends if t.start_t <= e <= t.done_t) for t in done]
         out[n] = {"busy": [t.busy_t for t in done],
                   "period_busy": b.period_busy(first_edge),
-                  "corrections": _corrections(fw, b, cmp_taken[n], first_edge, period_t),
+                  "corrections": _corrections(fw, b, first_edge, period_t),
                   "ends": [t.done_t - t.edge_t for t in done],
                   "all_busy": [t.busy_t for t in b.ticks if t.busy_t is not None],
                   "overruns": b.overruns - base[n],
@@ -308,21 +309,20 @@ PERIOD_MARGIN = 0.9
 the local loop included) may take: the rest is the margin a firmware change must keep."""
 
 
-def _corrections(fw: Build, b, taken: list[int], since_t: int, period_t: int) -> list[dict]:
+def _corrections(fw: Build, b, since_t: int, period_t: int) -> list[dict]:
     """The local loop's corrections of the measured periods, by their index in the tick: the
-    tick time they are due, and from that match to their DAC write (the interrupt writes
-    before anything else can: it runs with interrupts off) min and max, T-states."""
+    tick time they are due, and from that match to their DAC write (Board.cmp_writes) min and
+    max, T-states."""
     if not fw.local_n:
         return []
     step = 16 * golden.AxisConstants(rate_hz=fw.rate_hz, local_n=fw.local_n).local_step_16t
-    writes = [t for t, _ in b.dac_history]
+    due = dict(zip(b.cmp_taken, b.cmp_history, strict=False))  # taken -> its match
     lat: dict[int, list[int]] = {}
-    for m, a in zip((m for m in b.cmp_history if m >= since_t), (a for a in taken if a >= since_t),
-                    strict=False):
-        i = bisect.bisect_left(writes, a)
-        if i < len(writes):
+    for a, i in b.cmp_writes():
+        m = due[a]
+        if m >= since_t:
             k = round(((m - since_t) % period_t) / step) % fw.local_n
-            lat.setdefault(k, []).append(writes[i] - m)
+            lat.setdefault(k, []).append(b.dac_history[i][0] - m)
     return [{"k": k, "due_t": k * step, "latency_t": {"min": min(v), "max": max(v)}}
             for k, v in sorted(lat.items())]
 

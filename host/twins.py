@@ -13,6 +13,7 @@ from impctl.protocol.codec import params_from_command
 from impctl.protocol.dbc import AXES
 from impctl.reference.command import ImpedanceCommand
 from impctl.reference.impedance import saturate_torque
+from impctl.reference.locallaw import LocalModel, correction, local_coefficients
 from impctl.reference.params import DEFAULT_ARM, ArmParams
 
 
@@ -117,8 +118,9 @@ class _FloatAxes:
         self.q0 = np.array(q_start, float)
         self.q_last: np.ndarray | None = self.q0.copy()
         self.q_prev = {n: float(self.q0[n - 1]) for n in AXES}
-        self.tau_full, self.kappa, self.beta = np.zeros(3), np.zeros(3), np.zeros(3)
-        self.q_base, self.qd_base = self.q0.copy(), np.zeros(3)
+        self.base = LocalModel(np.zeros(3), self.q0.copy(), np.zeros(3), np.zeros(3),
+                               np.zeros(3))
+        """Each axis's base, as its own full-law write installed it."""
         self.formed: tuple | None = None
         for n in AXES:
             self.full(n, command0)
@@ -135,24 +137,22 @@ class _FloatAxes:
         self.q_prev[n] = q[i]
         if not self.n:
             return None
-        qd_w = (q[i] - prev) / (self.dt / self.n)
-        tau = self.tau_full[i] - self.kappa[i] * (q[i] - self.q_base[i]) \
-            - self.beta[i] * (qd_w - self.qd_base[i])
+        qd_w = np.zeros(3)
+        qd_w[i] = (q[i] - prev) / (self.dt / self.n)
+        tau = correction(self.base, q, qd_w)[i]
         lim = self.arm.torque_limits[i]
         return float(min(lim, max(-lim, tau)))
 
     def full(self, n: int, command: ImpedanceCommand) -> float:
-        from impctl.reference.locallaw import local_coefficients
-
         if self.formed is None:  # once a period, from the tick's sample
             qd = (self.q0 - self.q_last) / self.dt if self.q_last is not None else np.zeros(3)
             tau = saturate_torque(command.impedance(self.arm).torque(self.q0, qd), self.arm)
             self.formed = (tau, *local_coefficients(command, self.q0, self.arm, FIRMWARE_TERMS),
                            qd)
         tau, kappa, beta, qd = self.formed
-        i = n - 1
-        self.tau_full[i], self.kappa[i], self.beta[i] = tau[i], kappa[i], beta[i]
-        self.q_base[i], self.qd_base[i] = self.q0[i], qd[i]
+        i, b = n - 1, self.base
+        b.tau[i], b.stiffness[i], b.damping[i], b.q[i], b.qd[i] = \
+            tau[i], kappa[i], beta[i], self.q0[i], qd[i]
         return float(tau[i])
 
     def end_of_period(self) -> None:

@@ -147,3 +147,28 @@ def test_the_fuzzer_finds_the_local_loop_build_equal_to_golden():
     r = Fuzzer(seed=5, rate_hz=25).run(2000)
     assert r["crashes"] == 0 and r["accepted_invalid"] == 0
     assert r["mismatches_vs_golden"] == 0 and r["partials_taken"] > 0
+
+
+def test_the_deadline_reserve_holds_the_loops_longest_work():
+    """safety.LOCAL_COEF_T and LOCAL_ISR_T, which the partial deadline keeps room for, bound
+    what local_coef and isr_local take at their longest: a full K (every off-diagonal entry)
+    with no component of the error clamped, on each axis (T-states exact, called whole)."""
+    import numpy as np
+    from impctl.firmware import domain
+    from impctl.firmware.safety import LOCAL_COEF_T, LOCAL_ISR_T
+
+    fw = cached("axis", 25)
+    s = domain.draw(np.random.default_rng(1))
+    x = golden.tick(3, s.inp, s.params, golden.AxisConstants(rate_hz=25)).x
+    s.params.x0 = tuple(round(v / 2**15) for v in x)  # X0 at X: nothing clamped
+    s.params.k_diag, s.params.k_off, s.params.elim = (8000,) * 3, (-3000, 2000, -1500), 700
+    counts = (s.inp.th, s.inp.ph, s.inp.rho)
+    longest = 0
+    for axis in (1, 2, 3):
+        h = AxisHarness(fw, axis)
+        h.tick(s.inp, s.params, {k: counts[k - 1] for k in (1, 2, 3) if k != axis})
+        assert golden.linear_mask(h.trace().x, s.params) == (1, 1, 1)
+        coef = h.call("local_coef", ix=int.from_bytes(h.peek("p_u"), "little")).t
+        longest = max(longest, coef)
+        assert h.call("isr_local").t <= LOCAL_ISR_T
+    assert 0.9 * LOCAL_COEF_T < longest <= LOCAL_COEF_T

@@ -419,6 +419,7 @@ stair_tab:                              ; (b_lo, b_hi, row-sum limit) of each da
         DW LIM_S1_BLO, LIM_S1_BHI, LIM_S1_K
         DW LIM_S2_BLO, LIM_S2_BHI, LIM_S2_K
         DW LIM_S3_BLO, LIM_S3_BHI, LIM_S3_K
+        DW LIM_S4_BLO, LIM_S4_BHI, LIM_S4_K
 
 ; row_sums -- every row of |K| at most v_klim, the largest in v_krow (row_limits).
 ;   in: IX -> parameter set;  out: Z all within;  clobbers: AF, BC, DE, HL

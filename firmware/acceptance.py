@@ -82,7 +82,7 @@ def limits(rate_hz: int = DEFAULT_RATE_HZ) -> dict[str, int]:
     }
 
 
-STAIR_STEPS = 4
+STAIR_STEPS = 5
 """Damping bands the firmware's staircase of row-sum limits holds (acceptance.asm stair_k)."""
 
 

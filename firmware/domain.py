@@ -67,7 +67,7 @@ class Sample:
         ])
 
 
-def _q14(v: float) -> int:
+def q14(v: float) -> int:
     """metres → Q2.14 counts, saturated like the codec does."""
     return max(-32768, min(32767, int(round(v * 2**14))))
 
@@ -79,16 +79,16 @@ def draw(rng: np.random.Generator, edge: bool = False, k_max: float = K_DRAW_MAX
     ph_lo, ph_hi = int(-60 / 360 * 65536), int(75 / 360 * 65536)
     th = int(rng.integers(0, 65536))
     ph = int(rng.integers(ph_lo, ph_hi + 1))
-    rho = int(rng.integers(_q14(0.35), _q14(1.10) + 1))
+    rho = int(rng.integers(q14(0.35), q14(1.10) + 1))
     if edge:
         th = int(rng.choice([0, 0x3FFF, 0x4000, 0x8000, 0xC000, 0xFFFF, th]))
         ph = int(rng.choice([ph_lo, 0, 0x4000 - 1, ph_hi, ph]))
-        rho = int(rng.choice([0, 1, rho, _q14(1.1)]))
+        rho = int(rng.choice([0, 1, rho, q14(1.1)]))
     dq = int(rng.integers(-300, 301))
     q = np.array([th * 2 * math.pi / 65536, ph * 2 * math.pi / 65536, rho * 2.0**-14])
     x = spherical.forward(q)
     p = golden.ParamSet()
-    p.x0 = tuple(_q14(v) for v in x + rng.uniform(-0.2, 0.2, 3))
+    p.x0 = tuple(q14(v) for v in x + rng.uniform(-0.2, 0.2, 3))
     row = rng.uniform(0.0, 1.0, (3, 3))
     row = (row + row.T) / 2
     sign = rng.choice([-1.0, 1.0], (3, 3))
@@ -111,7 +111,7 @@ def draw(rng: np.random.Generator, edge: bool = False, k_max: float = K_DRAW_MAX
         if edge and rng.uniform() < 0.3:
             scale = 1.0  # the end point on the hill's rim
         off *= scale * radius / np.linalg.norm(off)
-        cs.append(tuple(_q14(v) for v in x - off))
+        cs.append(tuple(q14(v) for v in x - off))
         iota, gain = hill_counts(radius, rng.uniform(0, HILL_PEAK_MAX))
         iotas.append(iota)
         gains.append(gain)

@@ -86,7 +86,8 @@ def render(extra: dict[str, int] | None = None, rate_hz: int | None = None) -> s
     return "".join(lines)
 
 
-MULK_CONSTANTS = ("CW_Q", "CR_Q", "DAC_K1", "DAC_K2", "DAC_K3", "GP0_Q")
+MULK_CONSTANTS = ("CW_Q", "CR_Q", "DAC_K1", "DAC_K2", "DAC_K3", "GP0_Q",
+                  "LOCAL_KC1", "LOCAL_KC2", "LOCAL_KC3", "LOCAL_BC1", "LOCAL_BC2", "LOCAL_BC3")
 """The build constants the law multiplies by (math.asm mulk): each gets its product tables."""
 
 

@@ -48,6 +48,12 @@ def rnd16s(x: int, n: int) -> int:
     return sat16(rnd(x, n))
 
 
+def mul16s_hi(a: int, b: int) -> int:
+    """a · b less the product of their unsigned low bytes (math.asm mul16s_hi: the product
+    without its first byte product, for sums that keep only bits 15 and up)."""
+    return a * b - (a & 0xFF) * (b & 0xFF)
+
+
 # ---- sin/cos ------------------------------------------------------------------------------
 SIN_STEPS = 4096
 """Steps of the quarter-wave table: 2 angle bits are interpolated (16-bit binary angles)."""
@@ -515,10 +521,11 @@ def local_coefficients(axis: int, t: TickTrace, p: ParamSet, c: AxisConstants,
     counts per encoder count) from the valley's ĵᵀ K M ĵ (M the linear mask) times lever²;
     bc (2^-8 DAC counts per count/tick of velocity difference) from b · lever².
 
-    qf = rnd15(Σ_a m_a k_aa jj_aa + Σ_{a<b} (m_a + m_b) k_ab jj_ab), jj_ab = rnd15(j_a j_b),
-    each term added with saturation in that order (axis 1's column has no z: its terms are
-    skipped); lev2 = rnd14(lever²) (2^14 on axis 3); kq = rnd15(qf lev2), bq = rnd15(b lev2);
-    kc = rnd_sh(kq KC), bc = rnd_sh(bq BC) with the build's constants."""
+    qf = rnd15(Σ_a m_a hi(k_aa, jj_aa) + Σ_{a<b} (m_a + m_b) hi(k_ab, jj_ab)), jj_aa =
+    rnd15(j_a²), jj_ab = rnd15(hi(j_a, j_b)) with hi the product less its low bytes' one
+    (:func:`mul16s_hi`), each term added with saturation in that order (axis 1's column has
+    no z: its terms are skipped); lev2 = rnd14(lever²) (2^14 on axis 3); kq = rnd15(qf lev2),
+    bq = rnd15(b lev2); kc = rnd_sh(kq KC), bc = rnd_sh(bq BC) with the build's constants."""
     j = column(axis, t)
     m = linear_mask(t.x, p)
     (k11, k22, k33), (k12, k13, k23) = p.k_diag, p.k_off
@@ -527,10 +534,10 @@ def local_coefficients(axis: int, t: TickTrace, p: ParamSet, c: AxisConstants,
     acc = 0
     for a in comps:
         if m[a]:
-            acc = sat32(acc + kd[a] * rnd16s(j[a] * j[a], 15))
+            acc = sat32(acc + mul16s_hi(kd[a], rnd16s(j[a] * j[a], 15)))
     for (a, b), k in ko.items():
         if a in comps and b in comps:
-            term = k * rnd16s(j[a] * j[b], 15)
+            term = mul16s_hi(k, rnd16s(mul16s_hi(j[a], j[b]), 15))
             for _ in range(m[a] + m[b]):
                 acc = sat32(acc + term)
     qf = rnd16s(acc, 15)

@@ -9,11 +9,13 @@ from __future__ import annotations
 CLOCK_HZ = 2_000_000
 """Default CPU clock (the paper's 2 MHz Z-80)."""
 
-ROM_START, ROM_SIZE = 0x0000, 0x8000
-"""32 KiB of EPROM (two 27128s): the tables that replace arithmetic (quarter squares, a
-4096-step sine quarter wave, CRC-8) need more than 16 KiB."""
-RAM_START, RAM_SIZE = 0x8000, 0x1000
-"""4 KiB of static RAM."""
+ROM_START, ROM_SIZE = 0x0000, 0xC000
+"""48 KiB of EPROM (three 27128s): the tables that replace arithmetic (quarter squares, a
+4096-step sine quarter wave, CRC-8, the products by each build constant) need more than
+32 KiB. The third EPROM came with the local loop, whose coefficients' scaling by the
+axis's constants (1.5 KiB of tables each) takes a table product instead of a multiply."""
+RAM_START, RAM_SIZE = 0xC000, 0x1000
+"""4 KiB of static RAM, above the ROM."""
 DAC_BITS = 12
 DAC_ZERO = 1 << (DAC_BITS - 1)
 """The DAC is offset binary: DAC_ZERO (2048) is zero torque, DAC_ZERO ± n counts is ±n/2048
@@ -76,7 +78,7 @@ A whole parameter set (ten records and a COMMIT, back to back: about 2 900 T at 
 must fit while the receive handler checks each frame (about 1 300 T)."""
 
 VECTOR_PAGE = (ROM_START + ROM_SIZE) // 256 - 1
-"""I register value: the vector table lives in the last page of ROM (0x7F00)."""
+"""I register value: the vector table lives in the last page of ROM (0xBF00)."""
 VECTORS = {"VEC_TIMER": 0x00, "VEC_CMP": 0x06, "VEC_CAN_RX": 0x02, "VEC_CAN_TX": 0x04}
 """Vector bytes the devices put on the bus in the IM 2 acknowledge (priority: this order). The
 compare channel (VEC_CMP) came after the first three, so its byte is the next free one; it

@@ -18,8 +18,8 @@
 ; with interrupts off). A base older than LOCAL_STALE samples (the full law stalled) is
 ; corrected by damping alone; the interrupt does not kick the watchdog.
 ;   RAM owned: l_* (l_k, l_age, l_at, l_s0, l_prev, the base l_base/l_q/l_dq/l_kc/l_bc/
-;   l_rl/l_tl, l_dqs, l_counts, local_coef's l_nkc/l_nbc/l_lev2/l_j/l_m/l_t/l_acc), v_base
-;   (read), prev_counts (every write)
+;   l_rl/l_tl, l_dqs, l_counts, local_coef's l_nkc/l_nbc/l_lev2/l_j/l_m/l_acc), v_busy
+;   (local_install), v_base (read), prev_counts (every write)
 
 ; ---------------------------------------------------------------------------------------------
 ; isr_local -- the compare channel's interrupt: one sample of the own encoder, the next
@@ -111,10 +111,15 @@ il_sum:
         call rnd8                       ; the correction, DAC counts
         ex de, hl
         ld hl, (l_base)
-        call sub_sat16
-        ld de, 4096
+        call sub_sat16                  ; s = sat16(base - correction)
+        ld de, (prev_counts)            ; the write's limits (limit_out's, with the change
+        call sub_sat16                  ; saturated instead of s clamped to +-4096 first:
+        ld de, (l_rl)                   ; the same output, as |prev| <= 2047 and the torque
+        call clamp16                    ; limit <= 2047 leave no rate-limited value beyond
+        ld de, (prev_counts)            ; 4096 that the torque limit passes)
+        add hl, de
+        ld de, (l_tl)
         call clamp16
-        call limit_out
         ld (l_counts), hl
         ld (prev_counts), hl
         ld de, 2048
@@ -156,8 +161,9 @@ limit_out:
 ;   (a correction never falls between them, nor between the DAC's two bytes): the limits of
 ;   the set in use, v_base limited against the last write, and base, sample, dq, kc, bc.
 ;   in: v_base, l_nkc, l_nbc, last_pos (the tick's sample), in_dq, IX -> parameter set
-;   out: v_counts, v_dac, prev_counts, DAC, the base (l_age = 0)
-;   clobbers: AF, DE, HL;  T-states: about 560
+;   out: v_counts, v_dac, prev_counts, DAC, v_busy (the tick time just after the write),
+;        the base (l_age = 0)
+;   clobbers: AF, DE, HL;  T-states: about 620
 ; ---------------------------------------------------------------------------------------------
 local_install:
         ld l, (ix+P_RL)
@@ -192,10 +198,16 @@ local_install:
         out (PORT_DAC_LO), a
         ld a, h
         out (PORT_DAC_HI), a
+        in a, (PORT_TICK_TIME_LO)       ; the tick time at the write (AXIS_STATUS BUSY),
+        ld l, a                         ; with no interrupt between them
+        in a, (PORT_TICK_TIME_HI)
+        ld h, a
+        ld (v_busy), hl
         ei
         ret
 
-; LC_DIAG ca -- l_acc += k_aa rnd15(j_a^2), a = ca, where component a is not clamped.
+; LC_DIAG ca -- l_acc += hi(k_aa, rnd15(j_a^2)), a = ca, where component a is not clamped
+;   (hi: mul16s_hi).
 ;   clobbers: AF, BC, DE, HL
 LC_DIAG MACRO ca
         LOCAL skip
@@ -212,16 +224,17 @@ LC_DIAG MACRO ca
         call rnd15
         ld e, (ix+P_KD+2*ca)
         ld d, (ix+P_KD+2*ca+1)
-        call mul16s
+        call mul16s_hi
         call lc_acc
 skip:
         ENDM
 
-; LC_OFF ca, cb, ko -- l_acc += (m_a + m_b) k_ab rnd15(j_a j_b) (a, b = ca, cb), k_ab at
-;   P_KO + ko.
+; LC_OFF ca, cb, ko -- l_acc += (m_a + m_b) hi(k_ab, rnd15(hi(j_a, j_b))) (a, b = ca, cb), k_ab at
+;   P_KO + ko: the term added once, doubled when both are 1 (sat32(acc + 2t) is the golden
+;   model's two saturating sums: the same t twice).
 ;   clobbers: AF, BC, DE, HL
 LC_OFF  MACRO ca, cb, ko
-        LOCAL skip
+        LOCAL skip, once
         ld a, (l_m + ca)
         ld hl, l_m + cb
         or (hl)
@@ -233,19 +246,22 @@ LC_OFF  MACRO ca, cb, ko
         jr z, skip                      ; k_ab = 0
         ld hl, (l_j + 2*ca)
         ld de, (l_j + 2*cb)
-        call mul16s
+        call mul16s_hi
         call rnd15
         ld e, (ix+P_KO+ko)
         ld d, (ix+P_KO+ko+1)
-        call mul16s
+        call mul16s_hi
         ld a, (l_m + ca)
         ld b, a
         ld a, (l_m + cb)
         and b
-        push af
-        call lc_acc                     ; once for each of m_a, m_b that is 1
-        pop af
-        call nz, lc_again
+        jr z, once
+        add hl, hl                      ; both 1: twice the term (|k_ab jj_ab| < 2^30)
+        ex de, hl
+        adc hl, hl
+        ex de, hl
+once:
+        call lc_acc
 skip:
         ENDM
 
@@ -347,7 +363,17 @@ lc_col3:                                ; ---- axis 3: j = (cc, cs, sin ph) ----
         ld hl, (v_e+4)
         LC_MASK 2
         call lc_terms
-        ld hl, 4000h                    ; lever 1: lever^2 = 2^14 (2^-14 m^2)
+        ld hl, (l_acc)                  ; lever 1: lever^2 = 2^14 (2^-14 m^2), and
+        ld de, (l_acc+2)                ; rnd15(v 2^14) = (v + 1) >> 1, no product
+        call rnd15                      ; qf
+        call lc_half
+        ld bc, lc_kc_tab
+        call lc_scale
+        ld (l_nkc), hl
+        ld l, (ix+P_B)
+        ld h, (ix+P_B+1)
+        call lc_half                    ; bq
+        jr lc_bq
 lc_lev2:
         ld (l_lev2), hl
         ld hl, (l_acc)
@@ -364,6 +390,7 @@ lc_lev2:
         ld de, (l_lev2)
         call mul16s
         call rnd15                      ; bq
+lc_bq:
         ld bc, lc_bc_tab
         call lc_scale
         ld (l_nbc), hl
@@ -378,24 +405,38 @@ lc_terms:                               ; the six terms of a full column (axes 2
         LC_OFF 1, 2, 4
         ret
 
-; lc_scale -- HL = rnd_LOCAL_SH(HL x the own axis's entry of the table at BC).
+; lc_half -- HL = rnd15(HL 2^14) = (HL + 1) >> 1 (arithmetic; 7FFFh gives 4000h).
+;   clobbers: AF
+lc_half:
+        inc hl
+        ld a, h
+        cp 80h
+        jr nz, lh_shift
+        ld a, l
+        or a
+        jr nz, lh_shift
+        ld hl, 4000h                    ; 7FFFh + 1: 8000h taken as +32768
+        ret
+lh_shift:
+        sra h
+        rr l
+        ret
+
+; lc_scale -- HL = rnd_LOCAL_SH(HL x the own axis's constant), its product table's page
+;   from the table at BC (mulk: the same product as mul16s, from the constant's tables).
 ;   clobbers: AF, BC, DE
 lc_scale:
         ld a, (axis_no)
         dec a
         and 3
-        add a, a
         add a, c
         ld c, a
         ld a, b
         adc a, 0
         ld b, a
         ld a, (bc)
-        ld e, a
-        inc bc
-        ld a, (bc)
-        ld d, a
-        call mul16s
+        ld b, a                         ; B = MK_ page of the axis's constant
+        call mulk
         ld a, LOCAL_SH
         cp 15
         jp z, rnd15
@@ -403,22 +444,14 @@ lc_scale:
         jp z, rnd14
         jp rnd13
 
-; lc_acc -- l_t = DE:HL, then l_acc = sat32(l_acc + l_t);  lc_again -- l_acc += l_t again.
-;   clobbers: AF, BC, DE, HL
+; lc_acc -- l_acc = sat32(l_acc + DE:HL).  clobbers: AF, BC, DE, HL
 lc_acc:
-        ld (l_t), hl
-        ld (l_t+2), de
-        jr lc_add
-lc_again:
-        ld hl, (l_t)
-        ld de, (l_t+2)
-lc_add:
         ACC32 l_acc, adc
         ld (l_acc), hl
         ld (l_acc+2), de
         ret
 
-lc_kc_tab:
-        DW LOCAL_KC1, LOCAL_KC2, LOCAL_KC3, LOCAL_KC1
+lc_kc_tab:                              ; the pages of each axis's products (mulk)
+        DB MK_LOCAL_KC1, MK_LOCAL_KC2, MK_LOCAL_KC3, MK_LOCAL_KC1
 lc_bc_tab:
-        DW LOCAL_BC1, LOCAL_BC2, LOCAL_BC3, LOCAL_BC1
+        DB MK_LOCAL_BC1, MK_LOCAL_BC2, MK_LOCAL_BC3, MK_LOCAL_BC1

@@ -52,6 +52,23 @@ MQ_SUB  MACRO
         ld d,a                  ; DE -= D[n]
         ENDM
 
+; MQ_OPERANDS -- mul16s's operands, offset and paired: B = ah + 128, C = bl, D = bh + 128,
+;   and on the stack (ah', bh') then (bh', al); DE = (bh', al).  in: HL = a, DE = b
+MQ_OPERANDS MACRO
+        ld a,h
+        xor 80h
+        ld b,a                  ; B = ah + 128
+        ld a,d
+        xor 80h
+        ld d,a                  ; D = bh + 128
+        ld c,e                  ; C = bl
+        ld e,l                  ; DE = (bh', al)
+        ld h,b
+        ld l,d                  ; HL = (ah', bh')
+        push hl
+        push de
+        ENDM
+
 ; ---------------------------------------------------------------------------------------------
 ; mul16s -- signed 16 x 16 -> 32 multiply by signed quarter squares, registers and stack only
 ;   (re-entrant: an interrupt handler may call it).
@@ -68,18 +85,7 @@ MQ_SUB  MACRO
 ;   stack:    4 bytes besides the return address
 ; ---------------------------------------------------------------------------------------------
 mul16s:
-        ld a,h
-        xor 80h
-        ld b,a                  ; B = ah + 128
-        ld a,d
-        xor 80h
-        ld d,a                  ; D = bh + 128
-        ld c,e                  ; C = bl
-        ld e,l                  ; DE = (bh', al)
-        ld h,b
-        ld l,d                  ; HL = (ah', bh')
-        push hl
-        push de
+        MQ_OPERANDS
         ld a,e                  ; ---- al * bl (S0, D0) -> DE
         MQ_PAGE MQ_S0
         ld e,(hl)
@@ -95,6 +101,7 @@ mul16s:
         ld b,e                  ; B = byte 0 of the product
         ld e,d
         ld d,0
+mul_x:
         MQ_PAGE MQ_S1
         MQ_ADD
         MQ_N
@@ -131,6 +138,22 @@ mul16s:
         MQ_SUB
         pop hl
         ret
+
+; ---------------------------------------------------------------------------------------------
+; mul16s_hi -- a b less the product of the low bytes: mul16s without its first byte product
+;   (golden.mul16s_hi), for sums whose result keeps only bits 15 and up (the local loop's
+;   quadratic form: al bl < 2^16 moves it by less than two of its units).
+;   in:       HL = a, DE = b
+;   out:      DE:HL = a b - al bl (al, bl the unsigned low bytes; exact)
+;   clobbers: AF, BC
+;   T-states: about 90 fewer than mul16s (see `impctl cycles`)
+; ---------------------------------------------------------------------------------------------
+mul16s_hi:
+        MQ_OPERANDS
+        ld a,b                  ; A = ah'
+        ld b,0                  ; byte 0: al bl taken as 0
+        ld de,0
+        jp mul_x
 
 ; ---------------------------------------------------------------------------------------------
 ; mulk -- signed 16-bit x times a build constant k (0 < k < 2^15) by table: for

@@ -151,8 +151,9 @@ l_nbc           EQU l_nkc + 2           ; s16: bc this tick formed
 l_lev2          EQU l_nbc + 2           ; s16: lever^2 (2^-14 m^2)
 l_j             EQU l_lev2 + 2          ; 3 x s16: the own column's unit direction
 l_m             EQU l_j + 6             ; 3 bytes: 1 where the error is not clamped
-l_t             EQU l_m + 3             ; s32: a term of the quadratic form
-l_acc           EQU l_t + 4             ; s32: the quadratic form's sum
+l_acc           EQU l_m + 3             ; s32: the quadratic form's sum
 v_klim          EQU l_acc + 4           ; word: the row-sum limit at the set's damping (COMMIT)
 v_krow          EQU v_klim + 2          ; word: the largest row sum of |K| (row_limits)
-RAM_CLEAR       EQU v_krow + 2 - RAM_START
+v_busy          EQU v_krow + 2          ; word: the tick time at the tick's DAC write
+                                        ; (local_install; AXIS_STATUS BUSY)
+RAM_CLEAR       EQU v_busy + 2 - RAM_START

@@ -40,12 +40,12 @@ PART_RESERVE_T = 7000
 """T-states kept after the partial-force deadline for the rest of the tick (the output stage,
 the DAC write, AXIS_STATUS): the deadline is the tick budget less this (and, with the local
 loop, less LOCAL_COEF_T and the corrections that fall in what is kept)."""
-LOCAL_COEF_T = 17_000
+LOCAL_COEF_T = 15_000
 """T-states the local loop's coefficients may take after the deadline (local_coef: at most
-16 766 T measured, on axis 2 for a full K with no component clamped; tests/test_local.py)."""
+14 016 T measured, on axis 2 for a full K with no component clamped; tests/test_local.py)."""
 LOCAL_ISR_T = 3_100
-"""T-states one correction's interrupt takes (isr_local: 2 700 to 2 905 T from its sample to
-its DAC write measured by impctl cycles, 3 075 T called whole)."""
+"""T-states one correction's interrupt takes (isr_local: 2 630 to 2 860 T from its sample to
+its DAC write measured by impctl cycles, 2 926 T called whole)."""
 HB_ACTIVATE = 1
 """HEARTBEAT STATE bit: adopt the committed set at the next tick. The supervisor sets it once
 every axis reports the set committed, so that all three switch at the same tick (the force is
@@ -66,7 +66,7 @@ def activation(last: dict[int, int] | None,
     return HB_ACTIVATE, dict(commits)
 
 
-CMD_STEP_T = 2400
+CMD_STEP_T = 2500
 """T-states the longest command-acceptance step may take (cmd_step: a record, either step of a
 hill's record, a COMMIT's stage): none starts later than this before the next timer edge, so a
 step never holds a tick off."""

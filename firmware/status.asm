@@ -5,15 +5,13 @@
 ; ---------------------------------------------------------------------------------------------
 ; send_status -- queue AXIS_STATUS_<node>: the torque just written, the tick time at the DAC
 ; write, commits, overruns, the oldest other-axis state this tick used, the safe-state reasons.
-;   in: v_counts, commits, overruns, age_max (safety), safe;  out: frame queued
+;   in: v_counts, v_busy, commits, overruns, age_max (safety), safe;  out: frame queued
 ;   clobbers: AF, BC, DE, HL
 ;   T-states: about 800 when the TX buffer is free
 ; ---------------------------------------------------------------------------------------------
 send_status:
-        in a, (PORT_TICK_TIME_LO)
-        ld (tx_buf + OFS_AXIS_STATUS_BUSY), a
-        in a, (PORT_TICK_TIME_HI)
-        ld (tx_buf + OFS_AXIS_STATUS_BUSY + 1), a
+        ld hl, (v_busy)
+        ld (tx_buf + OFS_AXIS_STATUS_BUSY), hl
         ld hl, (v_counts)
         ld (tx_buf + OFS_AXIS_STATUS_TORQUE), hl
         ld a, (commits)

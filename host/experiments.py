@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from impctl.firmware.build import user_firmware
+from impctl.protocol.codec import held_command
 from impctl.protocol.limits import DEFAULT_RATE_HZ
 from impctl.reference import closedloop, scenarios
 
@@ -105,10 +106,13 @@ def run(args: RunOptions) -> dict:
         else:
             same = dict(rate_hz=rig.period_hz, duration_s=len(traj.t) / rig.period_hz,
                         latency=latency, differenced_rates=True,
-                        commands=r.held, tau0=traj.tau[0], grid=rig.slice_grid())
-            twin = closedloop.run_float(sc, **same)
+                        tau0=traj.tau[0], grid=rig.slice_grid())
+            # the float law on each command as the boards hold it (twins._FloatAxes)
+            held = [None if c is None else held_command(c, int(args.rate)) for c in r.held]
+            twin = closedloop.run_float(sc, **same, commands=held)
             # ... and the golden integer law on the same plant: the rig, to the bit
-            gold = closedloop.run_float(sc, **same, controller=GoldenLaw(int(args.rate)))
+            gold = closedloop.run_float(sc, **same, commands=r.held,
+                                        controller=GoldenLaw(int(args.rate)))
         dev = np.linalg.norm(np.array(traj.x) - np.array(twin.x), axis=1)
         twin_traj = twin
         dev_golden = np.linalg.norm(np.array(traj.x) - np.array(gold.x), axis=1)

@@ -16,7 +16,7 @@ from impctl.firmware.build import DEFAULT_RATE_HZ, Build, cached
 from impctl.firmware.formats import FORMATS
 from impctl.firmware.safety import CMD_STEP_T
 from impctl.protocol import dbc
-from impctl.protocol.codec import Encoder
+from impctl.protocol.codec import B_LSB, K_LSB, Encoder
 from impctl.protocol.dbc import AXES
 from impctl.reference.axis_law import HillSpec, axis_torque
 from impctl.reference.params import DEFAULT_ARM
@@ -205,9 +205,15 @@ def workload(name: str, rng: np.random.Generator,
     built for ``rate_hz`` accepts (the commands of worst+command must commit)."""
     name = "worst" if name.startswith("worst") else name
     s = domain.draw(rng)
-    p = domain.fit_to(s.params, domain.render_limits(rate_hz))
+    lim = domain.render_limits(rate_hz)
+    p = domain.fit_to(s.params, lim)
     x = np.array(golden.tick(3, s.inp, p, golden.AxisConstants(DEFAULT_RATE_HZ)).x) * 2.0**-29
     if name == "worst":
+        p.b, k = _stiffest(lim)
+        p.k_diag = (k // 2,) * 3  # a full K: every row at the staircase's top
+        p.k_off = (k // 4, -(k // 4), k // 4)
+        p.x0 = tuple(domain.q14(v) for v in x + np.array([0.002, -0.002, 0.0015]))
+        p = domain.fit_to(p, lim)  # the error clamp this stiffness may pull: none clamped
         p.flags = 7
         for o, off in enumerate(([0.05, 0.03, -0.02], [-0.04, 0.02, 0.03])):
             cs = list(p.obs_c)
@@ -219,6 +225,13 @@ def workload(name: str, rng: np.random.Generator,
     else:
         s.params = golden.ParamSet()
     return s
+
+
+def _stiffest(lim: domain.RenderLimits) -> tuple[int, int]:
+    """(b, row sum), counts: the lowest damping at which ``lim`` accepts its stiffest K, and
+    that row sum."""
+    k, b = max((k, -lo) for lo, _hi, k in lim.bands())
+    return math.ceil(-b / B_LSB), math.floor(k / K_LSB)
 
 
 def _one_record_set(enc: Encoder, params: golden.ParamSet, k: int) -> list[can.Message]:

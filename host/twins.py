@@ -9,7 +9,7 @@ import numpy as np
 from impctl.emulator.rig import to_counts
 from impctl.firmware import golden
 from impctl.firmware.hardware import DAC_ZERO
-from impctl.protocol.codec import params_from_command
+from impctl.protocol.codec import held_command, params_from_command
 from impctl.protocol.dbc import AXES
 from impctl.reference.command import ImpedanceCommand
 from impctl.reference.impedance import saturate_torque
@@ -108,13 +108,17 @@ no hill term yet)."""
 class _FloatAxes:
     """The float two-rate law: the full law's torque from the tick's sample (its rates the
     sample's difference over the period), and each correction by the law's own local
-    derivative (reference.locallaw.local_coefficients), its rate over the fixed window."""
+    derivative (reference.locallaw.local_coefficients), its rate over the fixed window. The
+    law runs on each command as the boards hold it (codec.held_command: the values the wire
+    carries), so that what the twin differs by is the boards' arithmetic, not the command's
+    quantisation (``impctl accuracy`` compares the float law at the set's values too)."""
 
     def __init__(self, period_s: float, local_n: int, command0: ImpedanceCommand,
-                 q_start: np.ndarray, arm: ArmParams) -> None:
+                 q_start: np.ndarray, arm: ArmParams, rate_hz: int) -> None:
         """The loop starts as the boards' does after boot (the arm held still): on the base
         the law forms at the start pose with no motion."""
-        self.dt, self.n, self.arm = period_s, local_n, arm
+        self.dt, self.n, self.arm, self.rate_hz = period_s, local_n, arm, rate_hz
+        self._held: dict[int, tuple[ImpedanceCommand, ImpedanceCommand]] = {}
         self.q0 = np.array(q_start, float)
         self.q_last: np.ndarray | None = self.q0.copy()
         self.q_prev = {n: float(self.q0[n - 1]) for n in AXES}
@@ -143,8 +147,17 @@ class _FloatAxes:
         lim = self.arm.torque_limits[i]
         return float(min(lim, max(-lim, tau)))
 
+    def held(self, command: ImpedanceCommand) -> ImpedanceCommand:
+        """``command`` at the values the boards hold (each command decoded once)."""
+        sent, held = self._held.get(id(command), (None, None))
+        if sent is not command:
+            held = held_command(command, self.rate_hz)
+            self._held[id(command)] = (command, held)
+        return held
+
     def full(self, n: int, command: ImpedanceCommand) -> float:
         if self.formed is None:  # once a period, from the tick's sample
+            command = self.held(command)
             qd = (self.q0 - self.q_last) / self.dt if self.q_last is not None else np.zeros(3)
             tau = saturate_torque(command.impedance(self.arm).torque(self.q0, qd), self.arm)
             self.formed = (tau, *local_coefficients(command, self.q0, self.arm, FIRMWARE_TERMS),
@@ -175,7 +188,7 @@ def replay(sc, rig, commands, tau0: np.ndarray, law: str, arm: ArmParams = DEFAU
     axes = (_GoldenAxes(rig.rate_hz, rig.fw.local_n, rig.state0, arm) if law == "golden"
             else _FloatAxes(period_s, rig.fw.local_n, CommandSchedule(sc, rig.period_hz,
                                                                       commands).at(0)[0],
-                            plant.q, arm))
+                            plant.q, arm, rig.rate_hz))
     held = np.array(tau0, float)
     traj = Trajectory()
     for p in range(ticks):

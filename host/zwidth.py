@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 from impctl.firmware import domain, formats
+from impctl.protocol.codec import elim_max_for
 from impctl.reference import closedloop
 from impctl.reference.command import ImpedanceCommand, isotropic
 from impctl.reference.impedance import OBSTACLE_PEAK_RATIO, Obstacle
@@ -94,7 +95,7 @@ def trial_scenario(k: float, b: float, case: str,
         raise ValueError(f"case {case!r}: choose from {', '.join(ALL_CASES)}")
     # the error clamp: 0.1 m, or what the stiffest row may pull (limits.KE_MAX) — beyond the
     # trial's 0.02 m step even at 8 000 N/m, so it never clamps the trial's own motion
-    elim = min(0.1, domain.KE_MAX / max(k * max(k_shape), 1e-9))
+    elim = min(0.1, elim_max_for(k * max(k_shape)))
     cmd = ImpedanceCommand(x0=x0, k=k * np.diag(np.asarray(k_shape, float)), b=isotropic(b),
                            error_limit=elim, obstacles=obstacles)
     return Scenario(f"zwidth-{case}", start, cmd, duration_s=DURATION_S, wall=wall)

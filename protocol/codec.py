@@ -13,12 +13,13 @@ limits the firmware is designed for before anything is encoded; a bad value rais
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import can
 import numpy as np
 from crccheck.crc import Crc8SaeJ1850
-from impctl.reference.command import ImpedanceCommand
+from impctl.reference.command import ImpedanceCommand, isotropic
+from impctl.reference.impedance import OBSTACLE_PEAK_RATIO, Obstacle
 
 from . import dbc, limits, paramset
 from .limits import DEFAULT_RATE_HZ
@@ -61,6 +62,15 @@ def _isotropic(b: np.ndarray) -> float:
     return float(b[0, 0])
 
 
+def elim_max_for(row_sum: float) -> float:
+    """The largest error clamp (m) the wire carries that a row of |K| summing to ``row_sum``
+    N/m may pull with (row · clamp ≤ limits.KE_MAX, both as the boards hold them)."""
+    row_q = math.floor(row_sum / K_LSB) * K_LSB
+    if row_q <= 0:
+        return limits.ELIM_MAX
+    return min(limits.ELIM_MAX, math.floor(limits.KE_MAX / row_q / ELIM_LSB) * ELIM_LSB)
+
+
 def validate(cmd: ImpedanceCommand, rate_hz: int = DEFAULT_RATE_HZ) -> None:
     """Raise CommandError for any value the firmware built for ``rate_hz`` refuses: the
     arithmetic domain, and stiffness and damping inside the region the rig held at that rate
@@ -84,10 +94,13 @@ def validate(cmd: ImpedanceCommand, rate_hz: int = DEFAULT_RATE_HZ) -> None:
     elim = cmd.error_limit if cmd.error_limit is not None else limits.ELIM_MAX
     if not 0.0 < elim <= limits.ELIM_MAX:
         raise CommandError(f"error limit: {elim:g} m is outside (0, {limits.ELIM_MAX:g}]")
-    if float(rows.max()) * elim > limits.KE_MAX + 1e-9:
+    # as the boards hold them: K toward zero in counts, the clamp rounded to its counts
+    rows_q = np.sum(np.floor(np.abs(k) / K_LSB), axis=1) * K_LSB
+    elim_q = min(2047, round(elim / ELIM_LSB)) * ELIM_LSB
+    if float(rows_q.max()) * elim_q > limits.KE_MAX + 1e-9:
         raise CommandError(f"error limit: {elim:g} m with a row of |K| of {rows.max():g} N/m "
-                           f"pulls {rows.max() * elim:.0f} N, past the law's "
-                           f"{limits.KE_MAX:g} N: at most {limits.KE_MAX / rows.max():.4g} m")
+                           f"pulls {rows_q.max() * elim_q:.1f} N, past the law's "
+                           f"{limits.KE_MAX:g} N: at most {elim_max_for(rows.max()):.6g} m")
     f = np.asarray(cmd.force, float) + b * np.asarray(cmd.v0, float)
     if np.any(np.abs(f) > limits.F_MAX):
         raise CommandError(f"force: |F + b·V0| = {np.round(f, 2).tolist()} N exceeds "
@@ -136,6 +149,38 @@ def params_from_command(cmd: ImpedanceCommand, rate_limit: int = 4095,
         flags |= paramset.FLAG_OBS0 << i
     p.obs_c, p.obs_iota, p.obs_gain, p.flags = (cs[0], cs[1]), tuple(iotas), tuple(gains), flags
     return p
+
+
+def command_from_params(p: paramset.ParamSet, like: ImpedanceCommand) -> ImpedanceCommand:
+    """The command the axes hold as ``p``, in physical units: ``like`` (the command sent,
+    for what the set does not carry) with every value the set carries at its counts — the
+    clamp, K, b, X0, the force (b·V0 folded in, as the set holds it) and each hill's
+    centre, ι and gain (its radius 1/√ι and its peak force from them)."""
+    k = np.zeros((3, 3))
+    for (i, j), v in zip(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)),
+                         (*p.k_diag, *p.k_off), strict=True):
+        k[i, j] = k[j, i] = v * K_LSB
+    iota_lsb, gain_lsb = dbc.lsb("CMD_OBS0_P", "IOTA"), dbc.lsb("CMD_OBS0_P", "GAIN")
+    hills = []
+    for o in range(2):
+        if p.flags & (paramset.FLAG_OBS0 << o):
+            radius = 1.0 / math.sqrt(p.obs_iota[o] * iota_lsb)
+            height = p.obs_gain[o] * gain_lsb * radius**2 / 6.0  # gain = 6A/R²
+            hills.append(Obstacle(np.array(p.obs_c[o], float) * C_LSB, radius,
+                                  height * OBSTACLE_PEAK_RATIO / radius))
+    return replace(like, x0=np.array(p.x0, float) * X_LSB, k=k, b=isotropic(p.b * B_LSB),
+                   v0=np.zeros(3), error_limit=max(0, p.elim) * ELIM_LSB,
+                   obstacles=tuple(hills), force=np.array(p.force, float) * F_LSB,
+                   gravity_compensation=bool(p.flags & paramset.FLAG_GRAVITY))
+
+
+def held_command(cmd: ImpedanceCommand, rate_hz: int = DEFAULT_RATE_HZ) -> ImpedanceCommand:
+    """``cmd`` as the axes built for ``rate_hz`` hold it: at the counts the wire carries.
+    A twin that runs the float law beside the boards runs it on this, not on ``cmd``: an
+    error clamp of 0.02 m, for one, travels as 328 counts of 2^-14 m (0.020 020 m), and at
+    K = 1 000 N/m every clamped component then pulls 0.02 N harder, a bias that a clamped
+    approach integrates into millimetres."""
+    return command_from_params(params_from_command(cmd, rate_hz=rate_hz), cmd)
 
 
 @dataclass

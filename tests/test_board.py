@@ -6,6 +6,7 @@ import can
 import pytest
 from impctl.emulator.board import Board, BoardConfig
 from impctl.emulator.bus_link import BusLink
+from impctl.firmware import hardware
 from impctl.firmware.build import build
 from impctl.protocol import dbc
 
@@ -54,7 +55,7 @@ def test_timer_period_and_known_busy_t(assemble, core):
     # current 4-T halt cycle, so acceptance lags the edge by 0..3 T.
     assert all(0 <= t.accept_t - t.edge_t <= 3 for t in ticks)
     assert {t.busy_t for t in ticks} == {78}
-    assert board.read_ram(0x8000) == b"\x08"
+    assert board.read_ram(hardware.RAM_START) == b"\x08"
     assert board.overruns == 0 and board.faults == []
 
 
@@ -158,7 +159,8 @@ def test_both_cores_identical_on_bringup_over_1000_ticks():
     frames_b = [(t, m.arbitration_id, bytes(m.data)) for t, m in b.sent]
     assert frames_a == frames_b and len(frames_a) > 1000
     assert a.faults == b.faults == [] and a.overruns == b.overruns == 0
-    assert bytes(a.read_ram(0x8000, 0x100)) == bytes(b.read_ram(0x8000, 0x100))
+    ram = hardware.RAM_START
+    assert bytes(a.read_ram(ram, 0x100)) == bytes(b.read_ram(ram, 0x100))
 
 
 def test_bringup_joint_state_and_ping_answer_on_a_virtual_bus():
@@ -381,7 +383,7 @@ def test_a_compare_match_while_the_last_is_unserved_is_an_overrun(assemble, core
     board.run_until(board.config.budget_t * 3 // 4)
     assert board.cmp_history[:2] == [160, 4000]  # both while interrupts were off
     assert board.cmp_overruns == 1
-    assert board.read_ram(0x8000) == b"\x01"  # one VEC_CMP served for the two
+    assert board.read_ram(hardware.RAM_START) == b"\x01"  # one VEC_CMP served for the two
 
 
 def test_vec_cmp_ranks_after_the_timer_and_before_the_can_controller():

@@ -12,7 +12,9 @@ from impctl.protocol.codec import (
     FrameError,
     check,
     crc8,
+    held_command,
     params_from_command,
+    validate,
 )
 from impctl.reference.command import ImpedanceCommand, isotropic
 from impctl.reference.impedance import Obstacle
@@ -58,6 +60,22 @@ def test_params_round_trip_through_the_frames():
     raw = b"".join(bytes(f.data[:6]) for f in frames[:10])
     assert golden.ParamSet.from_bytes(raw) == p
     assert p.flags == golden.FLAG_GRAVITY | golden.FLAG_OBS0
+
+
+def test_the_held_command_is_the_set_the_axes_hold_in_physical_units():
+    """held_command is the parameter set back in physical units: encoding it again gives the
+    same set, and each value is the one the counts carry (the float twins run on it)."""
+    cmd = ImpedanceCommand(x0=np.array([0.5, -0.2, 1.0]), k=isotropic(1000.0),
+                           b=isotropic(40.0), v0=np.array([0.01, 0.0, 0.0]), error_limit=0.02,
+                           obstacles=(Obstacle(np.array([0.61, 0.0, 0.79]), 0.35, 45.0),))
+    held = held_command(cmd, rate_hz=25)
+    assert params_from_command(held, rate_hz=25) == params_from_command(cmd, rate_hz=25)
+    assert held.error_limit == 328 * 2.0**-14  # 0.02 m is 327.68 counts: 19.5 µm more
+    np.testing.assert_array_equal(held.v0, np.zeros(3))  # b·V0 is in the force, as held
+    np.testing.assert_allclose(held.force, [0.3984375, 0.0, 0.0])  # 51 counts of 2^-7 N
+    hill, sent = held.obstacles[0], cmd.obstacles[0]
+    assert abs(hill.radius - sent.radius) < 2e-3 and abs(hill.peak_force - sent.peak_force) < 0.1
+    assert held.gravity_compensation
 
 
 @settings(max_examples=200)
@@ -163,3 +181,29 @@ def test_partial_taken_names_each_rule_of_the_firmware_check():
                 can.Message(arbitration_id=msg.arbitration_id, is_remote_frame=True, dlc=8,
                             is_extended_id=False)):
         assert not partial_taken(bad, state_tick=41, state_age=0, set_crc=0x5A, have=False)
+
+
+@pytest.mark.parametrize("k", [400.0, 1000.0, 2000.0, 3000.0, 4000.0, 5000.0, 6000.0, 7000.0,
+                               8000.0, 1234.5])
+def test_the_error_clamp_the_host_accepts_is_the_one_the_firmware_accepts(k):
+    """At the edge of KE_MAX (the stiffest row times the clamp), validate decides with the
+    values the boards hold (K toward zero, the clamp rounded to its counts), as COMMIT does:
+    the largest clamp elim_max_for gives is accepted by both, one count more by neither."""
+    from dataclasses import replace
+
+    from impctl.firmware.acceptance import within_limits
+    from impctl.protocol.codec import ELIM_LSB, elim_max_for
+
+    b = 100.0
+    for elim, ok in ((elim_max_for(k), True), (elim_max_for(k) + ELIM_LSB, False)):
+        cmd = ImpedanceCommand(x0=np.array([0.5, 0.0, 0.5]), k=isotropic(k), b=isotropic(b),
+                               error_limit=elim)
+        p = params_from_command(replace(cmd, error_limit=0.001))  # the set, unvalidated clamp
+        p.elim = min(2047, round(elim / ELIM_LSB))
+        firmware = within_limits(p.to_bytes())
+        try:
+            validate(cmd)
+            host = True
+        except CommandError:
+            host = False
+        assert host == firmware == ok, (k, elim, host, firmware)

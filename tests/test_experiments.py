@@ -75,3 +75,19 @@ def test_the_readme_python_example_runs(capsys):
     assert out[0].startswith("final error ") and " mm, clearance " in out[0]
     assert out[1].startswith("contact ") and "K·penetration" in out[1]
     assert out[2].endswith(" routines") and out[3].startswith("0 [")
+
+
+def test_figure3_at_1000_n_per_m_clears_the_invader_as_the_float_twin_does(capsys):
+    """Issue 25 item 5's figure3: K = 1 000 N/m, the clamp at 0.04 m (40 N against the 45 N
+    hill), at the default design. The float twin runs the command as the boards hold it (a
+    clamp of 0.02 m is 328 counts, 0.020 020 m: against the sent value, seeds 0 and 1 drifted
+    1.2 and 4.5 mm, the 0.02 N more each clamped component pulls integrated along the clamped
+    approach and amplified by the hill). At 0.02 m the trajectory itself is that sensitive:
+    the float twin started one encoder count away parts from itself by up to 1.3 mm (seed 1);
+    at 0.038-0.045 m by 0.11-0.22 mm, and 0.025-0.03 m collide: 0.04 m is the robust clamp."""
+    for seed in range(5):
+        assert main(["run", "figure3", "--stiffness", "1000", "--error-limit", "0.04",
+                     "--seed", str(seed), "--json"]) == 0
+        r = json.loads(capsys.readouterr().out)
+        assert r["collisions"] == 0 and r["max_deviation_from_golden_m"] == 0.0
+        assert r["max_deviation_from_float_m"] < 1e-3, seed

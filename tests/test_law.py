@@ -37,6 +37,7 @@ def test_mul16s_and_shift_variant_are_exact(h, a, b):
     for routine in ("mul16s", "mul16s_shift"):
         assert h[1].call(routine, a, b).dehl == a * b
     assert h[1].call("sq16", a).dehl == a * a
+    assert h[1].call("mul16s_hi", a, b).dehl == golden.mul16s_hi(a, b)
 
 
 @settings(max_examples=200, deadline=None)

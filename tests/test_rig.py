@@ -130,14 +130,16 @@ def test_axis_status_reports_torque_and_busy_time_as_the_boards_measure_them():
         msg = db.get_message_by_name(f"AXIS_STATUS_{node}")
         sent = [(t, m) for t, m in board.sent if m.arbitration_id == msg.frame_id]
         assert len(sent) >= len(board.ticks) - 1
-        writes = dict(board.dac_history)  # T-state of the DAC write -> value
+        local = {i for _, i in board.cmp_writes()}  # the local loop's corrections
+        writes = {t: v for i, (t, v) in enumerate(board.dac_history) if i not in local}
         tmax = rig.arm.torque_limits[node - 1]
         for t_sent, m in sent:
             st = msg.decode(bytes(m.data), scaling=False)
             t_dac, dac = max((tw, v) for tw, v in writes.items() if tw <= t_sent)
             assert st["TORQUE"] == dac - 2048
             edge = (t_dac // rig.budget_t) * rig.budget_t
-            assert 0 <= 16 * st["BUSY"] - (t_dac - edge) + 16 < 200  # read just after the write
+            # read by the instruction after the write, interrupts still off (local_install)
+            assert 0 <= 16 * st["BUSY"] - (t_dac - edge) + 16 < 48
             assert msg.decode(bytes(m.data))["TORQUE"] == (dac - 2048) * tmax / 2048
             assert st["OVERRUNS"] == 0 and st["AGE_MAX"] <= 1
 

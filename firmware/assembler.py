@@ -171,6 +171,9 @@ def split_args(text: str) -> list[str]:
 
 
 def strip_comment(text: str) -> str:
+    if "'" not in text and '"' not in text:  # no string: the first ";" starts the comment
+        i = text.find(";")
+        return text if i < 0 else text[:i]
     quote = ""
     for i, ch in enumerate(text):
         if quote:
@@ -490,7 +493,7 @@ class Assembler:
                 if len(body) != 1 or a[0] == '"':
                     out += body.encode("latin-1")
                     continue
-            v = value(a)
+            v = int(a) if a.isdigit() else value(a)  # (the generated tables: plain numbers)
             if st.op in ("db", "defb", "defm"):
                 if not -0x80 <= v <= 0xFF:
                     raise ExprError(f"value {v} does not fit a byte")

@@ -27,8 +27,10 @@ from impctl.protocol.limits import (  # noqa: F401  (the operating domain, re-ex
     render_limits,
 )
 from impctl.reference import spherical
+from impctl.reference.impedance import OBSTACLE_PEAK_RATIO
 
 from . import golden
+from .formats import FORMATS
 
 
 def fit_to(p: golden.ParamSet, lim: RenderLimits) -> golden.ParamSet:
@@ -46,6 +48,18 @@ def fit_to(p: golden.ParamSet, lim: RenderLimits) -> golden.ParamSet:
     if row * p.elim * K_LSB * ELIM_LSB > KE_MAX:
         p.elim = max(1, math.floor(KE_MAX / (row * K_LSB * ELIM_LSB)))
     return p
+
+
+GAIN_LSB = FORMATS["gain"].scale
+"""N/m: a hill's gain count."""
+
+
+def hill_peak_for(radius: float, gain: float) -> float:
+    """The peak force (N) of a hill of ``radius`` (m, as ι's counts keep it) whose gain, its
+    steepest gradient, is ``gain`` N/m: the inverse of hill_counts' gain = 6A/R²."""
+    iota_lsb = FORMATS["iota"].scale
+    r_eff = 1.0 / math.sqrt(round(1.0 / radius**2 / iota_lsb) * iota_lsb)
+    return gain * r_eff**2 / 6.0 * OBSTACLE_PEAK_RATIO / r_eff
 
 
 def _row_sums(p: golden.ParamSet) -> tuple[int, int, int]:
@@ -72,10 +86,13 @@ def q14(v: float) -> int:
     return max(-32768, min(32767, int(round(v * 2**14))))
 
 
-def draw(rng: np.random.Generator, edge: bool = False, k_max: float = K_DRAW_MAX) -> Sample:
+def draw(rng: np.random.Generator, edge: bool = False, k_max: float = K_DRAW_MAX,
+         hill_k_max: float | None = None) -> Sample:
     """One whole-tick input over the domain; ``edge`` picks boundary values more often;
     stiffness row sums up to ``k_max`` (N/m; the arithmetic domain reaches K_MAX), the error
-    clamp within what that stiffness may pull (KE_MAX)."""
+    clamp within what that stiffness may pull (KE_MAX); each hill's steepest gradient (its
+    gain, 6A/R² at the centre) up to ``hill_k_max`` N/m (None: any its peak force up to
+    HILL_PEAK_MAX gives). The same draws from ``rng`` for any of them."""
     ph_lo, ph_hi = int(-60 / 360 * 65536), int(75 / 360 * 65536)
     th = int(rng.integers(0, 65536))
     ph = int(rng.integers(ph_lo, ph_hi + 1))
@@ -112,7 +129,11 @@ def draw(rng: np.random.Generator, edge: bool = False, k_max: float = K_DRAW_MAX
             scale = 1.0  # the end point on the hill's rim
         off *= scale * radius / np.linalg.norm(off)
         cs.append(tuple(q14(v) for v in x - off))
-        iota, gain = hill_counts(radius, rng.uniform(0, HILL_PEAK_MAX))
+        peak = HILL_PEAK_MAX if hill_k_max is None else \
+            min(HILL_PEAK_MAX, hill_peak_for(radius, hill_k_max))
+        iota, gain = hill_counts(radius, rng.uniform(0, peak))
+        if hill_k_max is not None:  # hill_counts rounds: the gain never above the bound
+            gain = min(gain, math.floor(hill_k_max / GAIN_LSB))
         iotas.append(iota)
         gains.append(gain)
     p.obs_c = (cs[0], cs[1])

@@ -19,6 +19,18 @@ R_MAX = 1.1  # m: the longest extension of the arm (zero extension is sampled to
 F_MAX = min(domain.K_DRAW_MAX * domain.ELIM_MAX, domain.KE_MAX) + domain.F_MAX \
     + 2 * domain.HILL_PEAK_MAX  # N (the sampled domain's stiffness: domain.draw)
 OMEGA_MAX = 300 * 2 * math.pi / 65536 * 300  # rad/s at 300 counts/tick, 300 Hz
+EPS_SIN = 2.0**-15 + (math.pi / 2 / golden.SIN_STEPS) ** 2 / 8
+"""sin/cos: table and interpolation rounding (2 × ½ LSB; the +1 clamp is 1 LSB) and the
+linear-interpolation error h²/8 · max|sin″|."""
+EPS_CC = 2 * EPS_SIN + 2.0**-16
+"""A product of two sin/cos (cosφ·cosθ, …), rounded to Q1.15; the product-to-sum forms
+golden.geometry uses are within it."""
+EPS_X = R_MAX * EPS_CC
+"""m: the worst error of each component of X = L(q) (r ≤ R_MAX exact, times EPS_CC)."""
+EPS_E = EPS_X + 2.0**-18
+"""m: the worst error of the clamped error e (X's, and e's rounding to 2^-17 m): also how far
+from the clamp's edge the firmware's decision that a component is clamped
+(golden.linear_mask) can differ from the float law's."""
 
 
 def _hill_error(eps_x: float) -> float:
@@ -38,13 +50,9 @@ def _hill_error(eps_x: float) -> float:
 
 def bound_lsb(axis: int, rate_hz: int = DEFAULT_RATE_HZ) -> float:
     c = golden.AxisConstants(rate_hz=rate_hz)
-    # sin/cos: table and interpolation rounding (2 × ½ LSB; the +1 clamp is 1 LSB) and the
-    # linear-interpolation error h²/8 · max|sin″|
-    eps_s = 2.0**-15 + (math.pi / 2 / golden.SIN_STEPS) ** 2 / 8
-    eps_cc = 2 * eps_s + 2.0**-16
+    eps_s = EPS_SIN
     eps_rc = R_MAX * eps_s + 2.0**-15
-    eps_x = R_MAX * eps_cc
-    eps_e = eps_x + 2.0**-18  # e rounded to 2^-17 m
+    eps_cc, eps_x, eps_e = EPS_CC, EPS_X, EPS_E
     # F: the three partial forces, each rounded to 2^-7 N (the force and weight add exactly)
     eps_f = domain.K_DRAW_MAX * eps_e + 2 * _hill_error(eps_x) + 3 * 2.0**-8
     lever = {1: R_MAX, 2: R_MAX, 3: 1.0}[axis]

@@ -10,7 +10,7 @@ import numpy as np
 from impctl.emulator.harness import AxisHarness, BoardsOnBus
 from impctl.emulator.profiler import Profiler
 from impctl.emulator.waves import Waves
-from impctl.firmware import domain, golden
+from impctl.firmware import domain, error_bound, golden
 from impctl.firmware import hardware as hw
 from impctl.firmware.build import DEFAULT_RATE_HZ, Build, cached
 from impctl.firmware.formats import FORMATS
@@ -19,6 +19,7 @@ from impctl.protocol import dbc
 from impctl.protocol.codec import B_LSB, K_LSB, Encoder
 from impctl.protocol.dbc import AXES
 from impctl.reference.axis_law import HillSpec, axis_torque
+from impctl.reference.impedance import Stiffness
 from impctl.reference.params import DEFAULT_ARM
 
 from . import campaign
@@ -61,22 +62,49 @@ def _boards(rate_hz: int, core: str, role: str) -> dict[int, AxisHarness]:
     return _harnesses[key]
 
 
+def _command(s: domain.Sample):
+    """The sample's quantized parameter set as the float law's command (stiffness, damping,
+    error clamp: what the local loop's coefficients take)."""
+    from impctl.reference.command import ImpedanceCommand, isotropic
+
+    p = s.params
+    return ImpedanceCommand(x0=np.array(p.x0) * FORMATS["x0"].scale,
+                            k=np.array(p.k_matrix()) * FORMATS["k"].scale,
+                            b=isotropic(p.b * FORMATS["b"].scale),
+                            error_limit=max(0, p.elim) * FORMATS["elim"].scale)
+
+
+def valley_mask(s: domain.Sample, x: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mask, own, near): the valley's linear mask M the float correction is evaluated with at
+    the sample, the float law's own decision at its X (1 inside the clamp, 0 clamped), and
+    which components lie within error_bound.EPS_E of the clamp's edge. M is the float's own
+    decision but for those: there the firmware's X (``x``, 2^-29 m) and its rounded e may
+    put the component on either side of the edge within their error, and a step of κ by a
+    whole k·lever² is not an error of the arithmetic, so M takes the firmware's decision
+    (golden.linear_mask). accuracy() reports how many samples that concerned and what the
+    float's own decision would give."""
+    from impctl.reference import spherical
+
+    cmd = _command(s)
+    x_f = spherical.forward(s.q, DEFAULT_ARM)
+    own = Stiffness(cmd.k, cmd.x0, cmd.error_limit).unclamped(x_f)
+    near = np.abs(np.abs(cmd.x0 - x_f) - cmd.error_limit) <= error_bound.EPS_E
+    fw = np.array(golden.linear_mask(x, s.params), float)
+    return np.where(near, fw, own), own, near
+
+
 def float_correction(axis: int, s: domain.Sample, c: golden.AxisConstants, base: float,
-                     dq_s: int, d: int) -> float:
+                     dq_s: int, d: int, mask: np.ndarray | None = None) -> float:
     """The float two-rate law's correction (reference.locallaw) of the full law's command
     ``base`` (DAC counts) at the sample's state, for an offset of ``dq_s`` encoder counts from
-    its sample and a velocity difference ``d`` (counts per tick), DAC counts, limited."""
-    from impctl.reference.command import ImpedanceCommand, isotropic
+    its sample and a velocity difference ``d`` (counts per tick), DAC counts, limited; the
+    valley's mask ``mask`` (:func:`valley_mask`; None: the float law's own decision)."""
     from impctl.reference.locallaw import LocalModel, correction, local_coefficients
 
     from .twins import FIRMWARE_TERMS
 
     p = s.params
-    cmd = ImpedanceCommand(x0=np.array(p.x0) * FORMATS["x0"].scale,
-                           k=np.array(p.k_matrix()) * FORMATS["k"].scale,
-                           b=isotropic(p.b * FORMATS["b"].scale),
-                           error_limit=max(0, p.elim) * FORMATS["elim"].scale)
-    kappa, beta = local_coefficients(cmd, s.q, DEFAULT_ARM, FIRMWARE_TERMS)
+    kappa, beta = local_coefficients(_command(s), s.q, DEFAULT_ARM, FIRMWARE_TERMS, mask)
     enc = FORMATS[("theta", "phi", "r")[axis - 1]].scale
     per_nm = hw.DAC_ZERO / DEFAULT_ARM.torque_limits[axis - 1]
     moved = np.zeros(3)
@@ -90,37 +118,63 @@ def float_correction(axis: int, s: domain.Sample, c: golden.AxisConstants, base:
     return max(-tl, min(tl, out))
 
 
-def _accuracy_chunk(item: tuple[int, int, int, int, str, int]) -> tuple[int, list[list[float]]]:
-    """One work item: (seed, j, samples, rate, core, chunk) -> mismatches, |golden − float|
-    per axis. The three boards are booted once per process and reused: a tick's result
-    depends on its inputs only (every mismatch would show it)."""
-    seed, j, n, rate_hz, core, chunk = item
+def _draw(rng: np.random.Generator, edge: bool, k_max: float | None) -> domain.Sample:
+    """A sample of the campaign: the domain's default draw, or with ``k_max`` (N/m) the
+    stiffness's row sums and the hills' gains up to it."""
+    if k_max is None:
+        return domain.draw(rng, edge=edge)
+    return domain.draw(rng, edge=edge, k_max=k_max, hill_k_max=k_max)
+
+
+def _accuracy_chunk(item: tuple) -> tuple[int, list[list[float]], dict]:
+    """One work item: (seed, j, samples, rate, core, chunk, k_max) -> mismatches,
+    |golden − float| per axis (the full law's, then the corrections'), the valley masks'
+    counts (:func:`valley_mask`: samples near the clamp's edge, those where the firmware's
+    decision was taken, disagreements beyond the band) and per axis the corrections' largest
+    error with the float's own decision. The three boards are booted once per process and
+    reused: a tick's result depends on its inputs only (every mismatch would show it)."""
+    seed, j, n, rate_hz, core, chunk, k_max = item
     harness = _boards(rate_hz, core, "tick")
     c = golden.AxisConstants(rate_hz=rate_hz)
     rng = np.random.default_rng([seed, j])
     errs: list[list[float]] = [[], [], [], [], [], []]
+    masks = {"near_edge": 0, "firmware_decided": 0, "beyond_band": 0,
+             "own_max_err_lsb": [0.0, 0.0, 0.0]}
     mismatches = 0
     for k in range(n):
-        s = domain.draw(rng, edge=((j * chunk + k) % 10 == 0))
+        s = _draw(rng, (j * chunk + k) % 10 == 0, k_max)
         counts = (s.inp.th, s.inp.ph, s.inp.rho)
+        mask = None
         for a, h in harness.items():
             dac = h.tick(s.inp, s.params, {m: counts[m - 1] for m in AXES if m != a})
             g = golden.tick(a, s.inp, s.params, c)
             if dac != g.dac:
                 mismatches += 1
             errs[a - 1].append(abs(g.counts - float_counts(a, s, c)))
-            if c.local_n:  # a correction of this tick's command, on its own board
-                mismatches += _correction_sample(a, s, c, g, rng, core, errs[3 + a - 1])
-    return mismatches, errs
+            if not c.local_n:
+                continue
+            if mask is None:  # X is the same on every axis: the mask once a sample
+                mask = valley_mask(s, g.x)
+                fw_mask, own, near = mask
+                masks["near_edge"] += int(near.any())
+                masks["firmware_decided"] += int(np.any(fw_mask != own))
+                masks["beyond_band"] += int(np.any(
+                    (np.array(golden.linear_mask(g.x, s.params)) != own) & ~near))
+            # a correction of this tick's command, on its own board
+            mismatches += _correction_sample(a, s, c, g, rng, core, errs[3 + a - 1], mask,
+                                             masks["own_max_err_lsb"])
+    return mismatches, errs, masks
 
 
 def _correction_sample(axis: int, s: domain.Sample, c: golden.AxisConstants,
                        g: golden.TickTrace, rng: np.random.Generator, core: str,
-                       errs: list[float]) -> int:
+                       errs: list[float], mask: tuple, own_max: list[float]) -> int:
     """One correction of the local loop after the tick ``g``: the own encoder moved by up to
     ±300 counts from the tick's sample, by up to ±150 over the window; the firmware's write
     (isr_local on a board of its own) against golden.correction (returns 1 on a mismatch),
-    golden against the float correction (its error appended, DAC LSB)."""
+    golden against the float correction with the valley's mask ``mask`` (:func:`valley_mask`;
+    its error appended, DAC LSB; ``own_max[axis − 1]``: the largest with the float's own
+    decision)."""
     h = _boards(c.rate_hz, core, "correction")[axis]
     own = (s.inp.th, s.inp.ph, s.inp.rho)[axis - 1]
     dq_s, dw = int(rng.integers(-300, 301)), int(rng.integers(-150, 151))
@@ -137,17 +191,26 @@ def _correction_sample(axis: int, s: domain.Sample, c: golden.AxisConstants,
     h.call("isr_local")
     want = golden.correction(base, q, (q - dw) & 0xFFFF, g.counts, s.params, c)
     d = golden.sat16(dw * c.local_n - s.inp.dq)
-    errs.append(abs(want - float_correction(axis, s, c, g.base, dq_s, d)))
+    fw_mask, own, _near = mask
+    err = abs(want - float_correction(axis, s, c, g.base, dq_s, d, fw_mask))
+    errs.append(err)
+    if np.any(fw_mask != own):
+        err = abs(want - float_correction(axis, s, c, g.base, dq_s, d, own))
+    own_max[axis - 1] = max(own_max[axis - 1], err)
     return int(h.s16("l_counts") != want)
 
 
 def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str = "z80",
              progress=None, workers: int | None = None, scheduler: str | None = None,
-             chunk: int = ACCURACY_CHUNK) -> dict:
+             chunk: int = ACCURACY_CHUNK, k_max: float | None = None) -> dict:
     """Firmware vs golden (mismatches) and vs float (error in DAC LSB and N·m / N), over
     ``samples`` whole-tick inputs in chunks of ``chunk`` on ``workers`` processes (default
-    every core) or a Dask ``scheduler``: the same figures for any of them."""
-    items = [(seed, j, min(chunk, samples - j * chunk), rate_hz, core, chunk)
+    every core) or a Dask ``scheduler``: the same figures for any of them. ``k_max`` (N/m):
+    the stiffness's row sums and the hills' gains drawn up to it (None: the domain's default
+    draw, row sums up to K_DRAW_MAX and hills up to HILL_PEAK_MAX whatever their gain)."""
+    if k_max is not None and not 0 < k_max <= domain.K_MAX:
+        raise ValueError(f"k_max: {k_max} N/m out of range (0, {domain.K_MAX:g}]")
+    items = [(seed, j, min(chunk, samples - j * chunk), rate_hz, core, chunk, k_max)
              for j in range(-(-samples // chunk))]
     done = None if progress is None else \
         (lambda k, _n: progress(min(k * chunk, samples), samples))
@@ -161,10 +224,15 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
     samples = sum(item[2] for item in items[:len(results)])
     errs: dict[int, list[float]] = {i: [] for i in range(6)}
     mismatches = 0
-    for m, e in results:
+    masks = {"near_edge": 0, "firmware_decided": 0, "beyond_band": 0}
+    own_max = [0.0, 0.0, 0.0]
+    for m, e, mk in results:
         mismatches += m
         for i in range(6):
             errs[i].extend(e[i])
+        for name in masks:
+            masks[name] += mk[name]
+        own_max = [max(a, b) for a, b in zip(own_max, mk["own_max_err_lsb"], strict=True)]
 
     def summary(n: int, e: list[float]) -> dict:
         e = np.array(e)
@@ -176,10 +244,13 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
 
     out = {"samples": samples, "seed": seed, "rate_hz": rate_hz,
            "local_n": golden.AxisConstants(rate_hz=rate_hz).local_n,
-           "k_max_n_per_m": domain.K_DRAW_MAX, "mismatches_vs_golden": mismatches,
+           "k_max_n_per_m": domain.K_DRAW_MAX if k_max is None else k_max,
+           "hill_gain_max_n_per_m": k_max, "mismatches_vs_golden": mismatches,
            "axes": [summary(n, errs[n - 1]) for n in AXES], "interrupted": interrupted}
     if errs[3]:  # the local loop's corrections: against the float two-rate law
-        out["corrections"] = [summary(n, errs[3 + n - 1]) for n in AXES]
+        out["corrections"] = [summary(n, errs[3 + n - 1]) | {"max_err_lsb_float_mask": m}
+                              for n, m in zip(AXES, own_max, strict=True)]
+        out["valley_mask"] = {"band_m": error_bound.EPS_E, **masks}
     return out
 
 
@@ -585,8 +656,11 @@ def format_cycles(r: dict) -> str:
 
 
 def format_accuracy(r: dict) -> str:
+    hills = "" if r.get("hill_gain_max_n_per_m") is None else \
+        f", hills' gains up to {r['hill_gain_max_n_per_m']:g} N/m"
     lines = [f"accuracy: {r['samples']} whole-tick samples (seed {r['seed']}), stiffest K "
-             f"{r['k_max_n_per_m']:g} N/m: {r['mismatches_vs_golden']} mismatches vs golden",
+             f"{r['k_max_n_per_m']:g} N/m{hills}: {r['mismatches_vs_golden']} mismatches vs "
+             f"golden",
              "  axis  max LSB  p99 LSB  mean LSB   max error"]
     for a in r["axes"]:
         lines.append(f"  {a['axis']:4d} {a['max_err_lsb']:8.3f} {a['p99_err_lsb']:8.3f} "
@@ -597,6 +671,13 @@ def format_accuracy(r: dict) -> str:
         for a in r["corrections"]:
             lines.append(f"  {a['axis']:4d} {a['max_err_lsb']:8.3f} {a['p99_err_lsb']:8.3f} "
                          f"{a['mean_err_lsb']:9.3f}   {a['max_err_nm']:.4f} {a['unit']}")
+        m = r["valley_mask"]
+        lines.append(f"  the valley's clamp mask: {m['near_edge']} samples had a component "
+                     f"within {m['band_m'] * 1e6:.0f} µm of the clamp's edge (X's error "
+                     f"bound), {m['firmware_decided']} of them decided otherwise by the "
+                     f"firmware: the float law takes its decision there (with its own, max "
+                     + " / ".join(f"{a['max_err_lsb_float_mask']:.1f}" for a in r["corrections"])
+                     + f" LSB); {m['beyond_band']} disagree beyond it")
     return "\n".join(lines)
 
 

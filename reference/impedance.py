@@ -51,10 +51,12 @@ class Stiffness:
             return np.ones(3)
         return (np.abs(e) < self.error_limit).astype(float)
 
-    def gradient(self, x: Array) -> Array:
+    def gradient(self, x: Array, mask: Array | None = None) -> Array:
         """∂F/∂X = −K M, N/m: M masks the clamped components of the error (a clamped
-        component's force does not change with X)."""
-        return -np.asarray(self.k, float) * self.unclamped(x)
+        component's force does not change with X): :meth:`unclamped` at ``x``, or ``mask``
+        (1 inside the clamp, 0 clamped) where it is given."""
+        m = self.unclamped(x) if mask is None else np.asarray(mask, float)
+        return -np.asarray(self.k, float) * m
 
     def potential(self, x: Array) -> float:
         """Potential energy, J (defined for linear K, or a clamped K that is diagonal)."""

@@ -151,15 +151,18 @@ class LocalModel:
 
 
 def local_coefficients(command: ImpedanceCommand, q: Array, arm: ArmParams = DEFAULT_ARM,
-                       terms: tuple[str, ...] = TERMS) -> tuple[Array, Array]:
+                       terms: tuple[str, ...] = TERMS,
+                       mask: Array | None = None) -> tuple[Array, Array]:
     """κ and β of the module's docstring at joint state ``q``: jᵢᵀ(−∂F/∂X)jᵢ over the valley
-    (its clamp masked) and the hills, and jᵢᵀ B jᵢ, for the ``terms`` asked."""
+    (its clamp masked) and the hills, and jᵢᵀ B jᵢ, for the ``terms`` asked. ``mask``: the
+    valley's M (1 inside the clamp, 0 clamped) to use instead of deciding it at X(q) (a
+    comparison with the fixed-point law where the decision is within its error of X)."""
     jac = spherical.jacobian(q, arm)
     x = spherical.forward(q, arm)
     grad = np.zeros((3, 3))
     if "stiffness" in terms:
         grad += Stiffness(np.asarray(command.k, float), np.asarray(command.x0, float),
-                          command.error_limit).gradient(x)
+                          command.error_limit).gradient(x, mask)
     if "hill" in terms:
         for hill in command.obstacles:
             grad += hill.gradient(x)

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from impctl.firmware.build import DEFAULT_RATE_HZ
+from impctl.protocol.limits import K_DRAW_MAX, K_MAX
 from impctl.reference.scenarios import SCENARIOS
 
 from .args import (
@@ -30,7 +31,7 @@ def cmd_accuracy(args: argparse.Namespace) -> int:
 
     r = fixedpoint.accuracy(args.samples, args.seed, rate_hz=args.rate, core=args.core,
                             progress=progress("accuracy"), workers=args.workers,
-                            scheduler=args.scheduler)
+                            scheduler=args.scheduler, k_max=args.k_max)
     print(json.dumps(r, indent=2) if args.json else fixedpoint.format_accuracy(r))
     return 0 if r["mismatches_vs_golden"] == 0 else 1
 
@@ -184,6 +185,11 @@ def add_accuracy(sub) -> None:
     a.add_argument("--rate", type=positive(int, "--rate", 0, 300), default=DEFAULT_RATE_HZ,
                    help="control rate the ROM is built for, Hz")
     a.add_argument("--core", choices=CORES, default="z80")
+    a.add_argument("--k-max", type=positive(float, "--k-max", 0, K_MAX), default=None,
+                   metavar="N/m",
+                   help="draw the stiffness's row sums and the hills' gains (their steepest "
+                        f"gradient) up to this (default: row sums up to {K_DRAW_MAX:g}, hills "
+                        "of any gain up to their largest peak force)")
     a.add_argument("--json", action="store_true")
     add_campaign_args(a)
     a.set_defaults(func=cmd_accuracy)

@@ -14,10 +14,11 @@ from impctl.reference.impedance import Obstacle, Stiffness
 from matplotlib.patches import Ellipse
 
 
-def save_with_legend(fig, handles: list, path: Path, dpi: int, top: float = 0.95) -> Path:
-    """A figure with one legend row across its top (the plot area below ``top``), saved to
-    ``path`` (folders made) and closed."""
-    fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8,
+def save_with_legend(fig, handles: list, path: Path, dpi: int, top: float = 0.95,
+                     ncol: int | None = None) -> Path:
+    """A figure with its legend across its top (``ncol`` entries a row, all in one by
+    default; the plot area below ``top``), saved to ``path`` (folders made) and closed."""
+    fig.legend(handles=handles, loc="upper center", ncol=ncol or len(handles), fontsize=8,
                frameon=False)
     fig.tight_layout(rect=(0, 0, 1, top))
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -406,10 +406,12 @@ def plot(trials: list[Trial], path: Path) -> Path:
                (plt.Line2D([], [], ls="--", color="#2a7f3f",
                            label="what the firmware built for the rate accepts "
                                  "(render_limits.json)"), "float")]
-    lines = float_label.count("\n")  # a wrapped design label wants a taller legend row
+    shown = [h for h, e in handles if e in engines or e == "float"]
+    ncol = len(shown) if fig.get_figwidth() >= 12 else 3  # one rate's panels: two rows
+    rows = -(-len(shown) // ncol)
+    lines = float_label.count("\n") + rows - 1  # a wrapped label wants a taller legend row
     top = 0.94 - 0.14 * lines / fig.get_figheight()
-    return save_with_legend(fig, [h for h, e in handles if e in engines or e == "float"],
-                            path, dpi=120, top=top)
+    return save_with_legend(fig, shown, path, dpi=120, top=top, ncol=ncol)
 
 
 def accepted_outline(rate_hz: int) -> list[tuple[float, float]]:
@@ -526,9 +528,12 @@ def staircase(trials: list[Trial]) -> dict | None:
     """Over the rig's trials of one rate: for each damping band between two neighbouring
     grid dampings, the largest stiffness held, with every smaller one of the grid, in every
     case at both of its ends — the acceptance staircase (render_limits.json's ``steps``);
-    bands of no stiffness at either end of the range dropped, equal neighbours merged."""
+    bands of no stiffness at either end of the range dropped, equal neighbours merged, none
+    past the arithmetic domain's damping (limits.B_MAX: the grid measures beyond it)."""
+    from impctl.protocol.limits import B_MAX
+
     ks = sorted({t.k for t in trials})
-    bs = sorted({t.b for t in trials})
+    bs = sorted({t.b for t in trials if t.b <= B_MAX + 1e-9})
     ok: dict[tuple[float, float], bool] = {}
     for t in trials:
         ok[t.k, t.b] = ok.get((t.k, t.b), True) and t.held
@@ -567,10 +572,11 @@ def limits_table(report: dict, margin: float, command: str, trials: list[Trial] 
     ``previous`` table whose box the new ``trials`` still hold throughout keeps it, so that
     accepted commands stay accepted while the measurement agrees with them; any other rate
     gets its largest held box (:func:`largest_box`), or, where its design runs the local loop
-    (``limits.local_n_for``), the staircase it holds (:func:`staircase`)."""
+    (``limits.local_n_for``), the staircase it holds (:func:`staircase`); a rate this report
+    did not measure keeps its row."""
     from impctl.protocol.limits import local_n_for
 
-    rates = {}
+    rates = dict((previous or {}).get("rates", {}))
     for entry in report["summary"].values():
         if entry["engine"] == "rig" and entry["largest_box"] is not None:
             key = str(int(entry["rate_hz"]))

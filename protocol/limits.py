@@ -94,6 +94,11 @@ def _render_table() -> dict:
     return json.loads(RENDER_LIMITS_PATH.read_text())
 
 
+def reload() -> None:
+    """Read render_limits.json again (after ``impctl zwidth --write-limits`` rewrote it)."""
+    _render_table.cache_clear()
+
+
 def render_limits(rate_hz: int = DEFAULT_RATE_HZ, table: dict | None = None) -> RenderLimits:
     """The acceptance region for a firmware built for ``rate_hz``: from the highest measured
     rate at or below it (a faster rate holds at least as much), or the lowest measured one;

@@ -208,3 +208,20 @@ def test_write_limits_derives_the_staircase_the_rig_held() -> None:
     outline = zwidth.accepted_outline(25)
     for lo, hi, k in domain.render_limits(25).bands():
         assert (k, lo) in outline and (k, hi) in outline
+
+
+def test_write_limits_keeps_unmeasured_rates_and_the_domains_damping() -> None:
+    """``--write-limits`` from a measurement of one rate keeps the other rates' rows (the
+    table is every rate's, not the last command's), and a staircase never reaches past the
+    arithmetic domain's damping (limits.B_MAX), however far the grid measured."""
+    from impctl.protocol.limits import B_MAX
+
+    bs = (20.0, 60.0, B_MAX, B_MAX + 30.0)
+    trials = [zwidth.Trial("rig", 25, case, k, b, held=True)
+              for k in (0.0, 1000.0) for b in bs for case in zwidth.CASES]
+    report = {"summary": zwidth.summary(trials)}
+    other = {"k_max": 600.0, "b_min": 30.0, "b_max": 40.0, "k_fail": 800.0}
+    table = zwidth.limits_table(report, 0.0, "cmd", trials, {"rates": {"50": other}})
+    assert table["rates"]["50"] == other
+    assert table["rates"]["25"]["b_max"] == B_MAX
+    assert table["rates"]["25"]["steps"] == [[20.0, B_MAX, 1000.0]]

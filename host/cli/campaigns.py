@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from impctl.firmware.build import DEFAULT_RATE_HZ
+from impctl.protocol import limits
 from impctl.protocol.limits import K_DRAW_MAX, K_MAX
 from impctl.reference.scenarios import SCENARIOS
 
@@ -77,18 +78,21 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
                        field_every=args.field_every, latency=args.latency, local=local,
                        k_shape=k_shape, cases=cases, only_rate=args.only_rate)
     trials = r.pop("trials")
-    r["files"] = [str(p) for p in zwidth.write(trials, out_dir(args.out))] if args.out else []
-    if args.write_limits:
+    r["files"] = []
+    if args.write_limits:  # first: the plot draws what the firmware then accepts
         cmd = f"impctl zwidth --rate {args.rate} --engine rig --write-limits"
         previous = json.loads(domain.RENDER_LIMITS_PATH.read_text()) \
             if domain.RENDER_LIMITS_PATH.exists() else None
         table = zwidth.limits_table(r, domain.RENDER_MARGIN, cmd, trials, previous)
         domain.RENDER_LIMITS_PATH.write_text(json.dumps(table, indent=1) + "\n")
+        limits.reload()
         r["files"].append(str(domain.RENDER_LIMITS_PATH))
         # the scenarios' own commands must still be accepted: say which no longer are
         r["scenarios_refused"] = zwidth.scenarios_refused(table, DEFAULT_RATE_HZ)
         for line in r["scenarios_refused"]:
             print(f"impctl zwidth: warning: the new limits refuse {line}", file=sys.stderr)
+    if args.out:
+        r["files"] = [str(p) for p in zwidth.write(trials, out_dir(args.out))] + r["files"]
     r["trials"] = [asdict(t) for t in trials] if args.json else len(trials)
     print(json.dumps(r, indent=2) if args.json else zwidth.format_report(r))
     return 0

@@ -117,7 +117,11 @@ GP0_LSB = TAU_LSB[2] / FORMATS["sincos"].scale  # cosφ·GP0_Q is axis 2's τ32
 CW_LSB = FORMATS["omega"].scale / 2**8  # ω = rnd8(dq·CW_Q)
 CR_LSB = FORMATS["v"].scale / 2**8  # the extension's v = rnd8(dq·CR_Q)
 KQ_LSB = FORMATS["k"].scale * FORMATS["lever"].scale * 2**15  # kq = rnd15(qf · lever²)
-BQ_LSB = FORMATS["b"].scale * FORMATS["lever"].scale * 2**15  # bq = rnd15(b · lever²)
+BQ_LSB = FORMATS["b"].scale * FORMATS["lever"].scale * 2**15  # b · lever² / 2^15
+LOCAL_FRAC = 10
+"""kc and bc in 2^-LOCAL_FRAC DAC counts per encoder count (per count/tick), the correction
+rounded by as many bits (isr_local: rnd10): at 2^-8, bc's rounding times a velocity
+difference of 1 500 counts/tick put corrections 4.5 LSB from the float law."""
 @dataclass(frozen=True)
 class AxisConstants:
     """Per-build constants (generated into impctl.inc)."""
@@ -211,8 +215,8 @@ class AxisConstants:
     @property
     def local_shift(self) -> int:
         """The rounding shift of the local coefficients' scaling products: 15 where every
-        constant fits 15 bits (rates up to ~50 Hz), else 14."""
-        for sh in (15, 14, 13):
+        constant fits 15 bits, from 15 down to 10 (the higher the rate, the larger bc's)."""
+        for sh in (15, 14, 13, 12, 11, 10):
             if all(max(self.local_kc_k(a, sh), self.local_bc_k(a, sh)) < 1 << 15
                    for a in AXES):
                 return sh
@@ -224,16 +228,17 @@ class AxisConstants:
         return DAC_ZERO / self.arm.torque_limits[axis - 1] * enc
 
     def local_kc_k(self, axis: int, sh: int | None = None) -> int:
-        """kc = rnd_sh(kq · this): kq (2^-3 N·m/rad, or N/m on axis 3) to 2^-8 DAC counts per
-        encoder count."""
+        """kc = rnd_sh(kq · this): kq (2^-3 N·m/rad, or N/m on axis 3) to 2^-LOCAL_FRAC DAC
+        counts per encoder count."""
         sh = self.local_shift if sh is None else sh
-        return round(KQ_LSB * self._dac_per_unit(axis) * 2**8 * 2**sh)
+        return round(KQ_LSB * self._dac_per_unit(axis) * 2**LOCAL_FRAC * 2**sh)
 
     def local_bc_k(self, axis: int, sh: int | None = None) -> int:
-        """bc = rnd_sh(bq · this): bq (2^-6 N·m·s/rad, or N·s/m on axis 3) to 2^-8 DAC counts
-        per count/tick of velocity difference D (one count a tick is rate · the count)."""
+        """bc = rnd_sh(b · rnd15(lever² · this)): b · lever² (in BQ_LSB, 2^-6 N·m·s/rad or N·s/m
+        on axis 3) to 2^-LOCAL_FRAC DAC counts per count/tick of velocity difference D (one
+        count a tick is rate · the count)."""
         sh = self.local_shift if sh is None else sh
-        return round(BQ_LSB * self._dac_per_unit(axis) * self.rate_hz * 2**8 * 2**sh)
+        return round(BQ_LSB * self._dac_per_unit(axis) * self.rate_hz * 2**LOCAL_FRAC * 2**sh)
 
     @staticmethod
     def tau_shift(axis: int) -> int:
@@ -517,15 +522,17 @@ def linear_mask(x: list[int], p: ParamSet) -> tuple[int, int, int]:
 
 def local_coefficients(axis: int, t: TickTrace, p: ParamSet, c: AxisConstants,
                        r: int) -> tuple[int, int]:
-    """(kc, bc): the own diagonal of the law's derivative, for the local loop. kc (2^-8 DAC
-    counts per encoder count) from the valley's ĵᵀ K M ĵ (M the linear mask) times lever²;
-    bc (2^-8 DAC counts per count/tick of velocity difference) from b · lever².
+    """(kc, bc): the own diagonal of the law's derivative, for the local loop. kc
+    (2^-LOCAL_FRAC DAC counts per encoder count) from the valley's ĵᵀ K M ĵ (M the linear
+    mask) times lever²; bc (2^-LOCAL_FRAC DAC counts per count/tick of velocity difference)
+    from b · lever².
 
     qf = rnd15(Σ_a m_a hi(k_aa, jj_aa) + Σ_{a<b} (m_a + m_b) hi(k_ab, jj_ab)), jj_aa =
     rnd15(j_a²), jj_ab = rnd15(hi(j_a, j_b)) with hi the product less its low bytes' one
     (:func:`mul16s_hi`), each term added with saturation in that order (axis 1's column has
     no z: its terms are skipped); lev2 = rnd14(lever²) (2^14 on axis 3); kq = rnd15(qf lev2),
-    bq = rnd15(b lev2); kc = rnd_sh(kq KC), bc = rnd_sh(bq BC) with the build's constants."""
+    kc = rnd_sh(kq KC), bc = rnd_sh(b rnd15(lev2 BC)) with the build's constants (the
+    rounding of lever² BC, not of b lever², so that bc keeps b's resolution)."""
     j = column(axis, t)
     m = linear_mask(t.x, p)
     (k11, k22, k33), (k12, k13, k23) = p.k_diag, p.k_off
@@ -542,9 +549,9 @@ def local_coefficients(axis: int, t: TickTrace, p: ParamSet, c: AxisConstants,
                 acc = sat32(acc + term)
     qf = rnd16s(acc, 15)
     lev2 = 1 << 14 if axis == 3 else rnd16s((t.rc if axis == 1 else r) ** 2, 14)
-    kq, bq = rnd16s(qf * lev2, 15), rnd16s(p.b * lev2, 15)
+    kq, lb = rnd16s(qf * lev2, 15), rnd16s(lev2 * c.local_bc_k(axis), 15)
     sh = c.local_shift
-    return rnd16s(kq * c.local_kc_k(axis), sh), rnd16s(bq * c.local_bc_k(axis), sh)
+    return rnd16s(kq * c.local_kc_k(axis), sh), rnd16s(p.b * lb, sh)
 
 
 @dataclass
@@ -562,13 +569,13 @@ class LocalBase:
 def correction(b: LocalBase, q: int, q_prev: int, prev: int, p: ParamSet,
                c: AxisConstants) -> int:
     """One correction of the local loop (isr_local), DAC counts − 2048: the base less
-    rnd8(kc (q − q_base) + bc (N dw − dq_base)), dw = q − q_prev the window's difference
+    rnd10(kc (q − q_base) + bc (N dw − dq_base)) (LOCAL_FRAC), dw = q − q_prev the window's
     (clamped to ±LOCAL_DW_MAX), kc taken as 0 on a stale base, then ±4096 and the write's
     limits against the previous write ``prev``."""
     dq_s = s16((q - b.q) & 0xFFFF)
     dw = max(-LOCAL_DW_MAX, min(LOCAL_DW_MAX, s16((q - q_prev) & 0xFFFF)))
     d = sat16(dw * max(1, c.local_n) - b.dq)
     kc = 0 if b.age >= LOCAL_STALE * max(1, c.local_n) else b.kc
-    corr = rnd16s(sat32(kc * dq_s + b.bc * d), 8)
+    corr = rnd16s(sat32(kc * dq_s + b.bc * d), LOCAL_FRAC)
     out = max(-4096, min(4096, sat16(b.base - corr)))
     return limit_write(out, prev, p)

@@ -8,7 +8,7 @@
 ; interrupt samples the own encoder and, with LOCAL_N corrections a tick, writes the last
 ; full-law command corrected by kc and bc for the motion since its sample:
 ;
-;   counts = limits(base - rnd8(kc (q - q_base) + bc (N dw - dq_base)))
+;   counts = limits(base - rnd10(kc (q - q_base) + bc (N dw - dq_base)))
 ;
 ; dw the encoder difference over the window since the previous sample (the Z-80 has no
 ; divide: the window is fixed), dq_base the full law's own difference over its tick. Every
@@ -108,7 +108,7 @@ il_sum:
         adc hl, bc
         ex de, hl
         call pe, add32_ovf
-        call rnd8                       ; the correction, DAC counts
+        call rnd10                      ; the correction, DAC counts (golden.LOCAL_FRAC)
         ex de, hl
         ld hl, (l_base)
         call sub_sat16                  ; s = sat16(base - correction)
@@ -363,17 +363,13 @@ lc_col3:                                ; ---- axis 3: j = (cc, cs, sin ph) ----
         ld hl, (v_e+4)
         LC_MASK 2
         call lc_terms
-        ld hl, (l_acc)                  ; lever 1: lever^2 = 2^14 (2^-14 m^2), and
-        ld de, (l_acc+2)                ; rnd15(v 2^14) = (v + 1) >> 1, no product
+        ld hl, 4000h                    ; lever 1: lever^2 = 2^14 (2^-14 m^2), and
+        ld (l_lev2), hl                 ; rnd15(v 2^14) = (v + 1) >> 1, no product
+        ld hl, (l_acc)
+        ld de, (l_acc+2)
         call rnd15                      ; qf
-        call lc_half
-        ld bc, lc_kc_tab
-        call lc_scale
-        ld (l_nkc), hl
-        ld l, (ix+P_B)
-        ld h, (ix+P_B+1)
-        call lc_half                    ; bq
-        jr lc_bq
+        call lc_half                    ; kq
+        jr lc_kq
 lc_lev2:
         ld (l_lev2), hl
         ld hl, (l_acc)
@@ -382,17 +378,21 @@ lc_lev2:
         ld de, (l_lev2)
         call mul16s
         call rnd15                      ; kq
+lc_kq:
         ld bc, lc_kc_tab
-        call lc_scale
+        call lc_page
+        call mulk
+        call lc_round                   ; kc = rnd_sh(kq KC)
         ld (l_nkc), hl
-        ld l, (ix+P_B)
-        ld h, (ix+P_B+1)
-        ld de, (l_lev2)
-        call mul16s
-        call rnd15                      ; bq
-lc_bq:
+        ld hl, (l_lev2)
         ld bc, lc_bc_tab
-        call lc_scale
+        call lc_page
+        call mulk
+        call rnd15                      ; lb = rnd15(lev2 BC)
+        ld e, (ix+P_B)
+        ld d, (ix+P_B+1)
+        call mul16s
+        call lc_round                   ; bc = rnd_sh(b lb)
         ld (l_nbc), hl
         ret
 
@@ -422,10 +422,9 @@ lh_shift:
         rr l
         ret
 
-; lc_scale -- HL = rnd_LOCAL_SH(HL x the own axis's constant), its product table's page
-;   from the table at BC (mulk: the same product as mul16s, from the constant's tables).
-;   clobbers: AF, BC, DE
-lc_scale:
+; lc_page -- B = the page of the own axis's constant's products (mulk) from the table at BC.
+;   clobbers: AF, BC
+lc_page:
         ld a, (axis_no)
         dec a
         and 3
@@ -435,14 +434,23 @@ lc_scale:
         adc a, 0
         ld b, a
         ld a, (bc)
-        ld b, a                         ; B = MK_ page of the axis's constant
-        call mulk
+        ld b, a
+        ret
+
+; lc_round -- HL = rnd_LOCAL_SH(DE:HL) (10..15).  clobbers: AF, DE
+lc_round:
         ld a, LOCAL_SH
         cp 15
         jp z, rnd15
         cp 14
         jp z, rnd14
-        jp rnd13
+        cp 13
+        jp z, rnd13
+        cp 12
+        jp z, rnd12
+        cp 11
+        jp z, rnd11
+        jp rnd10
 
 ; lc_acc -- l_acc = sat32(l_acc + DE:HL).  clobbers: AF, BC, DE, HL
 lc_acc:

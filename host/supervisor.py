@@ -22,6 +22,13 @@ axes' command queue holds two whole sets)."""
 LAG_S = 0.12
 """Seconds a set may stay uncommitted by an axis before the supervisor asks for its sequence
 (PING) and sends the whole set again."""
+REARM_RAMP_S = 1.0
+"""Seconds over which a re-arm after a reboot ramps the stiffness from a tenth of the
+command's up to it. On the safe set the arm sags; armed at once with a stiff K it comes back
+with its error clamped, where the local loop's coefficients have no stiffness (the clamped
+valley is flat) and the full law's torque is most of a period old: the arm crosses the clamp's
+band within a tick and rings, saturating (docs/safety.md). With K ramped it is back inside
+the band before the stiffness is."""
 
 
 @dataclass
@@ -30,9 +37,10 @@ class Supervisor:
     tick if it changed (only the changed records travel), once every axis has committed the
     previous one (the axes accept commands between ticks, a step at a time; commands that
     change meanwhile are superseded by the newest). The first set, and a full set after an
-    axis reports it has just booted, carry FLAG_ARM. When an axis's commit count lags the sets
-    sent for LAG_S (a set lost or corrupted on the way: the axes then refuse the following
-    ones), it PINGs, and sends the whole set again after the sequence the axes report."""
+    axis reports it has just booted, carry FLAG_ARM; after such a re-arm the stiffness ramps
+    up over REARM_RAMP_S. When an axis's commit count lags the sets sent for LAG_S (a set
+    lost or corrupted on the way: the axes then refuse the following ones), it PINGs, and
+    sends the whole set again after the sequence the axes report."""
 
     rig: Rig
     enc: Encoder = field(default_factory=Encoder)
@@ -59,6 +67,8 @@ class Supervisor:
     _seen: tuple = ()
     """The axes' commit counts at the last period (progress resets the lag)."""
     _axis_seq: int | None = None
+    _ramp_from: int | None = None
+    """The heartbeat count at a re-arm after a reboot (the stiffness ramp's start)."""
 
     def __post_init__(self) -> None:
         fam = dbc.families()
@@ -77,6 +87,18 @@ class Supervisor:
             self.commits[self._status[fid]] = int(st["COMMITS"])
         elif fid in self._e2e:
             self._axis_seq = int(self._db.decode_message(fid, bytes(msg.data))["SEQ"])
+
+    def _ramped(self, cmd: ImpedanceCommand) -> ImpedanceCommand:
+        """``cmd`` with its stiffness on the re-arm ramp while one runs: from a tenth of it
+        up to it over REARM_RAMP_S."""
+        if self._ramp_from is None:
+            return cmd
+        n = max(1, round(REARM_RAMP_S * self.rig.rate_hz))
+        s = min(1.0, 0.1 + 0.9 * (self._hb - self._ramp_from) / n)
+        if s >= 1.0:
+            self._ramp_from = None
+            return cmd
+        return replace(cmd, k=np.asarray(cmd.k, float) * s)
 
     def _send(self, frames: list[can.Message]) -> None:
         self.rig.send(frames)
@@ -117,13 +139,16 @@ class Supervisor:
             self._hb += 1
         if not self.commands or cmd is None:
             return
-        params = params_from_command(cmd, rate_hz=self.rig.rate_hz)
-        self.sent.setdefault(unarmed(params), cmd)
         for n, bits in self.safe.items():  # an axis that was armed and reports boot again
             if bits == 0:                   # has rebooted: its commit count starts afresh
                 self._armed.add(n)
         rebooted = [n for n in sorted(self._armed)
                     if self.safe.get(n, 0) & safety.SAFE_BOOT]
+        if rebooted and self.last is not None:
+            self._ramp_from = self._hb  # come back from the safe set on a soft spring
+        cmd = self._ramped(cmd)
+        params = params_from_command(cmd, rate_hz=self.rig.rate_hz)
+        self.sent.setdefault(unarmed(params), cmd)
         if self._axis_seq is not None:  # an AXIS_E2E answer: continue from the axes' set
             self.enc.seq, self._axis_seq = self._axis_seq, None
             self._send(self.enc.frames(params, full=True))

@@ -130,3 +130,23 @@ def test_a_stalled_full_law_leaves_the_local_loop_on_damping_alone_then_the_watc
     assert r["detected"] and r["detection_latency_ticks"] <= 4 and r["rearms"] >= 1
     assert r["accepted_invalid"] == 0
     assert all(not a["safe_at_end"] for a in r["axes"].values())
+
+
+@pytest.mark.parametrize("kind", ["reboot", "stall"])
+def test_a_stiff_rearm_comes_back_without_ringing(kind):
+    """Axis 2 reset at K = 2 000 N/m: the arm sags on the safe set; re-armed at once with the
+    whole stiffness it came back with its error clamped, where the local loop has no
+    stiffness and the full law's torque is most of a period old, and rang at axis 2's torque
+    limit to the end of the run (144 N peak, 9 cm off at the end). The supervisor ramps the
+    stiffness after a re-arm (REARM_RAMP_S): the move ends on its equilibrium, axis 2 off its
+    limit, the peak force no more than the move's own pull without a fault (73 N)."""
+    from impctl.host.faults import base_scenario
+    from impctl.host.scenario_runner import run_rig
+
+    sc = base_scenario(2000.0)
+    r = run_rig(sc, rate_hz=25, fault=FAULTS[kind](25))
+    tau = np.array(r.traj.tau)
+    assert np.abs(tau[-10:, 1]).max() < 0.9 * r.rig.arm.torque_limits[1]  # the last 0.4 s
+    assert np.linalg.norm(np.array(r.traj.x[-1]) - sc.moves[-1][1]) < 0.01
+    assert r.supervisor.rearms == 1
+    assert run_fault(kind, rate_hz=25, stiffness=2000.0)["peak_force_n"] < 73.0

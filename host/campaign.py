@@ -91,6 +91,10 @@ def _local(fn: Callable[[Any], Any], items: Sequence[Any], n: int,
     return out
 
 
+SCHEDULER_TIMEOUT_S = 10
+"""Seconds to wait for a Dask scheduler to answer before naming it in the error."""
+
+
 def _on_dask(fn: Callable[[Any], Any], items: Sequence[Any], scheduler: str,
              progress: Progress | None) -> list[Any]:
     try:
@@ -99,7 +103,7 @@ def _on_dask(fn: Callable[[Any], Any], items: Sequence[Any], scheduler: str,
         raise SchedulerError("--scheduler needs Dask distributed: pip install "
                              "'impctl[cluster]'") from e
     try:
-        client = Client(scheduler, timeout=10)
+        client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
     except OSError as e:
         raise SchedulerError(f"no Dask scheduler answers at {scheduler}: {e}") from e
     with client:

@@ -52,7 +52,8 @@ def test_campaigns_run_on_a_dask_cluster():
     assert rows == sweep.sweep("free", [0, 1], [None], [None], 50, "float", 1.0, workers=1)
 
 
-def test_a_scheduler_that_does_not_answer_is_a_clear_error(capsys):
+def test_a_scheduler_that_does_not_answer_is_a_clear_error(capsys, monkeypatch):
+    monkeypatch.setattr(campaign, "SCHEDULER_TIMEOUT_S", 1)  # the error, not the wait
     with pytest.raises(campaign.SchedulerError, match="no Dask scheduler answers"):
         campaign.run(abs, [1, 2], scheduler="tcp://127.0.0.1:9")
     assert main(["accuracy", "--samples", "10", "--scheduler", "tcp://127.0.0.1:9"]) == 2

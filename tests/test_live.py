@@ -342,8 +342,9 @@ def test_logs_survive_a_hard_kill(what, tmp_path):
         cmd = [*IMPCTL, "run", "free", "--duration", "600", "--out", str(tmp_path)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 200_000):
-        time.sleep(0.2)
+    while time.monotonic() < deadline and (not log.exists() or
+                                           log.read_bytes().count(b"\n") < 2_100):
+        time.sleep(0.2)  # killed once the log holds more than the 2 000 lines checked
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
     lines = log.read_text().splitlines()

@@ -11,8 +11,8 @@ from impctl.emulator.board import Board, BoardConfig
 from impctl.firmware import acceptance
 from impctl.firmware.build import DEFAULT_RATE_HZ, cached
 from impctl.firmware.golden import PARAM_RECORDS, ParamSet
+from impctl.host.campaigns.fuzz import Fuzzer, _valid_sets, commands_done
 from impctl.host.cli import main
-from impctl.host.fuzz import Fuzzer, _valid_sets, commands_done
 from impctl.protocol import dbc
 from impctl.protocol.codec import Encoder, crc8, params_from_command
 from impctl.reference.scenarios import figure3

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 from impctl.firmware import domain, error_bound, golden
-from impctl.host import fixedpoint
+from impctl.host.campaigns import fixedpoint
 from impctl.host.cli import main
 from impctl.protocol.codec import K_LSB
 from impctl.reference import spherical

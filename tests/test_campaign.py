@@ -5,7 +5,7 @@ import json
 
 import distributed
 import pytest
-from impctl.host import campaign, fixedpoint, fuzz, sweep
+from impctl.host.campaigns import campaign, fixedpoint, fuzz, sweep
 from impctl.host.cli import main, parse_seeds
 
 

@@ -9,7 +9,7 @@ import pytest
 from impctl.emulator.board import Board, BoardConfig
 from impctl.emulator.harness import BoardsOnBus
 from impctl.firmware.build import cached
-from impctl.host import fixedpoint
+from impctl.host.campaigns import fixedpoint
 
 FW = cached("axis", 25)
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from impctl.firmware import safety
 from impctl.host.cli import main
-from impctl.host.faults import FAULTS, run_fault
+from impctl.host.rig.faults import FAULTS, run_fault
 
 SAFE_STATE_FAULTS = {"supervisor-loss": 3, "stale-state": 3, "partial-loss": 0, "flood": 3,
                      "overrun": 2, "reboot": 1, "second-supervisor": safety.HB_BREAKS,
@@ -140,8 +140,8 @@ def test_a_stiff_rearm_comes_back_without_ringing(kind):
     limit to the end of the run (144 N peak, 9 cm off at the end). The supervisor ramps the
     stiffness after a re-arm (REARM_RAMP_S): the move ends on its equilibrium, axis 2 off its
     limit, the peak force no more than the move's own pull without a fault (73 N)."""
-    from impctl.host.faults import base_scenario
-    from impctl.host.scenario_runner import run_rig
+    from impctl.host.rig.faults import base_scenario
+    from impctl.host.rig.scenario_runner import run_rig
 
     sc = base_scenario(2000.0)
     r = run_rig(sc, rate_hz=25, fault=FAULTS[kind](25))

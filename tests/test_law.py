@@ -12,7 +12,7 @@ from impctl.firmware import domain, golden
 from impctl.firmware.build import cached
 from impctl.firmware.error_bound import bound_lsb
 from impctl.firmware.safety import FLAG_ARM
-from impctl.host.fixedpoint import float_counts
+from impctl.host.campaigns.fixedpoint import float_counts
 from impctl.protocol.codec import Encoder
 
 FW = cached("axis", 25, local_n=0)  # the full law alone (tests/test_local.py: with the loop,

@@ -16,8 +16,8 @@ import can
 import numpy as np
 import pytest
 from impctl.firmware.build import DEFAULT_RATE_HZ
-from impctl.host import live
 from impctl.host.cli import main
+from impctl.host.rig import live
 from impctl.protocol.limits import render_limits
 from impctl.reference.command import ImpedanceCommand, isotropic
 

@@ -92,7 +92,8 @@ def test_the_rig_holds_a_stiffness_the_whole_law_alone_does_not(monkeypatch, loc
     """zwidth's rig trials (the command over the bus, free space and the wall) at 25 Hz,
     K = 2 000 N/m, b = 60 N·s/m: held with 8 corrections a tick, not by the whole law alone;
     never an overrun or the safe set."""
-    from impctl.host import scenario_runner, zwidth
+    from impctl.host.campaigns import zwidth
+    from impctl.host.rig import scenario_runner
 
     fw = cached("axis", 25, local_n=local_n)
     run_rig = scenario_runner.run_rig
@@ -110,7 +111,7 @@ def test_accuracy_checks_every_correction_against_golden_and_the_float_law():
     """impctl accuracy at the local loop's design: each sample's tick and one correction of it
     per axis, firmware ≡ golden bit for bit, the corrections' error against the float
     two-rate law reported beside the full law's."""
-    from impctl.host import fixedpoint
+    from impctl.host.campaigns import fixedpoint
 
     r = fixedpoint.accuracy(40, seed=3, rate_hz=25, workers=1)
     assert r["mismatches_vs_golden"] == 0 and r["local_n"] == 8
@@ -142,7 +143,7 @@ def test_the_fuzzer_finds_the_local_loop_build_equal_to_golden():
     """impctl fuzz --rate 25: random, mutated and replayed frames to a board of the local
     loop's design, checked after every one against the golden models (its correction at the
     edge delays the tick's start: the partials are kept clear of that too)."""
-    from impctl.host.fuzz import Fuzzer
+    from impctl.host.campaigns.fuzz import Fuzzer
 
     r = Fuzzer(seed=5, rate_hz=25).run(2000)
     assert r["crashes"] == 0 and r["accepted_invalid"] == 0

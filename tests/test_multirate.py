@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from impctl.host import zwidth
+from impctl.host.campaigns import zwidth
 from impctl.host.cli import main
 from impctl.reference import closedloop, spherical
 from impctl.reference.multirate import FieldEvery

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from impctl.host.scenario_runner import run_rig
+from impctl.host.rig.scenario_runner import run_rig
 from impctl.reference import scenarios
 
 
@@ -227,7 +227,7 @@ def test_the_sliced_rig_runs_the_stiffness_axis_first_and_moves_as_the_exact_rig
     after the edge, the sliced rig's axes hold the safe set exactly when the exact rig's do
     (with the order 1, 2, 3 they dropped to it for a partial the slicing made late)."""
     from impctl.firmware.golden import STIFF_AXIS
-    from impctl.host import faults
+    from impctl.host.rig import faults
 
     sc = scenarios.figure3()
     sliced, exact = run_rig(sc, duration_s=0.6), run_rig(sc, duration_s=0.6, exact=True)

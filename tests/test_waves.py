@@ -20,7 +20,7 @@ from impctl.emulator.waves import LOGIC_SCOPE, Waves
 from impctl.firmware import hardware as hw
 from impctl.firmware.build import DEFAULT_RATE_HZ
 from impctl.firmware.timing import tstates
-from impctl.host.scenario_runner import run_rig
+from impctl.host.rig.scenario_runner import run_rig
 from impctl.reference import scenarios
 from vcd.reader import TokenKind, tokenize
 
@@ -210,7 +210,7 @@ def test_can_line_decodes_to_the_bus_log(name: str, tmp_path: Path) -> None:
 def test_can_line_decodes_under_faults(kind: str, tmp_path: Path) -> None:
     """The line of the fault scenarios' 0.3 s after the fault strikes (corrupted data, a
     flood of frames back to back) decodes to the bus log too."""
-    from impctl.host import faults
+    from impctl.host.rig import faults
 
     box: dict[str, Waves] = {}
     t_from = round(faults.FAULT_AT_S * CLOCK_HZ)
@@ -371,8 +371,9 @@ def test_cycles_timeline_and_vcd(tmp_path: Path, capsys) -> None:
     T-states of that tick."""
     import json
 
-    from impctl.host import fixedpoint, timeline
+    from impctl.host.campaigns import fixedpoint
     from impctl.host.cli import main
+    from impctl.host.reports import timeline
 
     png, vcd = tmp_path / "worst.png", tmp_path / "worst.vcd"
     assert main(["cycles", "--ticks", "3", "--timeline", str(png), "--vcd", str(vcd),

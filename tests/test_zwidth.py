@@ -10,7 +10,7 @@ import pytest
 from impctl.firmware import acceptance, domain
 from impctl.firmware.build import DEFAULT_RATE_HZ, cached
 from impctl.firmware.formats import FORMATS
-from impctl.host import zwidth
+from impctl.host.campaigns import zwidth
 from impctl.host.cli import main
 from impctl.protocol.codec import CommandError, Encoder, validate
 from impctl.reference.command import isotropic

@@ -48,7 +48,7 @@ def negative_values_joined(argv: Sequence[str]) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(negative_values_joined(sys.argv[1:] if argv is None else argv))
-    from impctl.host.campaign import SchedulerError
+    from impctl.host.campaigns.campaign import SchedulerError
 
     try:
         return args.func(args)

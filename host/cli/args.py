@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 from impctl.emulator import cores as _cores
-from impctl.host.buses import INTERFACES
+from impctl.host.bus.buses import INTERFACES
 
 CORES = list(_cores.CORES)  # the Z-80 cores a board can run on
 
@@ -44,7 +44,7 @@ def stiffness_matrix(v: list[float]) -> np.ndarray:
 
 def progress(label: str):
     """The progress bar of long reports and campaigns (experiments.progress_bar)."""
-    from impctl.host.experiments import progress_bar
+    from impctl.host.rig.experiments import progress_bar
 
     return progress_bar(f"impctl {label}")
 
@@ -102,7 +102,7 @@ def within(kind: type, name: str, lo: float, hi: float):
 
 
 def cli_bus(args: argparse.Namespace):
-    from impctl.host.buses import open_bus
+    from impctl.host.bus.buses import open_bus
 
     try:
         return open_bus(args.interface, args.channel)
@@ -140,7 +140,7 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def add_campaign_args(sp: argparse.ArgumentParser) -> None:
-    """--workers and --scheduler of a campaign (host/campaign.py): the result is the same
+    """--workers and --scheduler of a campaign (host/campaigns/campaign.py): the result is the same
     for any number of workers and on any scheduler."""
     sp.add_argument("--workers", type=positive(int, "--workers", 0, 256), default=None,
                     help="local processes (default: one per core); the result is the same "

@@ -28,7 +28,7 @@ from .args import (
 
 
 def cmd_accuracy(args: argparse.Namespace) -> int:
-    from impctl.host import fixedpoint
+    from impctl.host.campaigns import fixedpoint
 
     r = fixedpoint.accuracy(args.samples, args.seed, rate_hz=args.rate, core=args.core,
                             progress=progress("accuracy"), workers=args.workers,
@@ -41,7 +41,7 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from impctl.firmware import domain
-    from impctl.host import zwidth
+    from impctl.host.campaigns import zwidth
 
     ks = parse_floats(args.k, "--k") if args.k else zwidth.K_GRID
     bs = parse_floats(args.b, "--b") if args.b else zwidth.B_GRID
@@ -99,7 +99,7 @@ def cmd_zwidth(args: argparse.Namespace) -> int:
 
 
 def cmd_fuzz(args: argparse.Namespace) -> int:
-    from impctl.host import fuzz
+    from impctl.host.campaigns import fuzz
 
     r = fuzz.fuzz(args.frames, seed=args.seed, core=args.core,
                   progress=progress("fuzz"), workers=args.workers,
@@ -118,7 +118,7 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from impctl.host import sweep
+    from impctl.host.campaigns import sweep
 
     ks = parse_floats(args.stiffness, "--stiffness") if args.stiffness else [None]
     bs = parse_floats(args.damping, "--damping") if args.damping else [None]

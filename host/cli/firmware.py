@@ -20,7 +20,7 @@ from .args import (
 
 def cmd_build(args: argparse.Namespace) -> int:
     from impctl.firmware.assembler import AsmError
-    from impctl.host import bringup
+    from impctl.host.bus import bringup
 
     try:
         if args.source:
@@ -41,7 +41,7 @@ def cmd_build(args: argparse.Namespace) -> int:
 
 
 def cmd_board(args: argparse.Namespace) -> int:
-    from impctl.host import bringup
+    from impctl.host.bus import bringup
 
     r = bringup.run_board(args.ticks, args.rate, args.core, node_id=args.node,
                           clock_hz=args.clock)
@@ -54,7 +54,7 @@ def cmd_board(args: argparse.Namespace) -> int:
 
 
 def cmd_cycles(args: argparse.Namespace) -> int:
-    from impctl.host import fixedpoint
+    from impctl.host.campaigns import fixedpoint
 
     for f in (args.timeline, args.vcd):
         if f:

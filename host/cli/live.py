@@ -22,7 +22,7 @@ from .args import (
 
 
 def cmd_rig(args: argparse.Namespace) -> int:
-    from impctl.host import live
+    from impctl.host.rig import live
 
     bus = cli_bus(args)
     try:
@@ -45,7 +45,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
 
 
 def cmd_send(args: argparse.Namespace) -> int:
-    from impctl.host import live
+    from impctl.host.rig import live
     from impctl.protocol.codec import CommandError, validate
     from impctl.reference.command import ImpedanceCommand, isotropic
     from impctl.reference.impedance import Obstacle
@@ -89,9 +89,9 @@ def cmd_send(args: argparse.Namespace) -> int:
 def cmd_monitor(args: argparse.Namespace) -> int:
     import time
 
-    from impctl.host import live
-    from impctl.host.buses import receive
-    from impctl.host.recorder import stop_on_signals
+    from impctl.host.bus.buses import receive
+    from impctl.host.bus.recorder import stop_on_signals
+    from impctl.host.rig import live
 
     bus = cli_bus(args)
     mon = live.Monitor()

@@ -43,7 +43,7 @@ def cmd_mobility(args: argparse.Namespace) -> int:
 
 
 def cmd_figure(args: argparse.Namespace) -> int:
-    from impctl.host import figures
+    from impctl.host.reports import figures
 
     out = out_dir(args.out)
     paths = {1: figures.figure1, 2: figures.figure2}[args.number](out)

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from impctl.firmware.build import DEFAULT_RATE_HZ
-from impctl.host.buses import INTERFACES
+from impctl.host.bus.buses import INTERFACES
 from impctl.reference.scenarios import SCENARIOS
 
 from .args import (
@@ -24,7 +24,7 @@ from .args import (
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from impctl.host import bench
+    from impctl.host.rig import bench
 
     if args.soak is not None:
         r = bench.soak(args.soak, args.rate, log=Path(args.log) if args.log else None)
@@ -37,8 +37,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from impctl.host import experiments
-    from impctl.host.faults import FAULTS, format_fault, run_fault
+    from impctl.host.rig import experiments
+    from impctl.host.rig.faults import FAULTS, format_fault, run_fault
     from impctl.reference.scenarios import SCENARIOS
 
     if getattr(args, "vcd", None) and (args.engine != "rig" or args.scenario == "compare"
@@ -74,7 +74,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         report = experiments.compare(opts)
         text = experiments.format_compare
     elif args.scenario in FAULTS:
-        from impctl.host.faults import BASE_K
+        from impctl.host.rig.faults import BASE_K
         from impctl.protocol.codec import CommandError
 
         try:
@@ -121,7 +121,7 @@ def add_run(sub) -> None:
     """The ``run`` command's flags."""
     r = sub.add_parser("run", help="run one of the paper's experiments closed-loop")
 
-    from impctl.host.faults import FAULTS
+    from impctl.host.rig.faults import FAULTS
 
     r.add_argument("scenario", choices=[*SCENARIOS, "compare", *FAULTS])
     r.add_argument("--rate", type=positive(int, "--rate", 0, 300), default=DEFAULT_RATE_HZ,

@@ -30,7 +30,7 @@ from impctl.reference import spherical
 from impctl.reference.command import ImpedanceCommand, isotropic
 from impctl.reference.plant import Plant, joints_for
 
-from .buses import receive
+from ..bus.buses import receive
 
 EXTERNAL = 0x10
 """Sender number of frames that came in from the python-can bus (not a board)."""
@@ -119,7 +119,7 @@ def serve(bus: can.BusABC, rate_hz: int = DEFAULT_RATE_HZ, duration_s: float | N
     rig.bus.listeners.append(mirror)
     report = ServeReport()
     dropped: Counter[str] = Counter()
-    from .recorder import stop_on_signals
+    from ..bus.recorder import stop_on_signals
     from .supervisor import Supervisor
 
     sup = Supervisor(rig)  # the rig's own supervisor: heartbeats, the initial hold

@@ -15,8 +15,8 @@ from impctl.protocol.codec import held_command
 from impctl.protocol.limits import DEFAULT_RATE_HZ
 from impctl.reference import closedloop, scenarios
 
-from .buses import open_bus
-from .recorder import HEADER, Recorder, stop_on_signals, trajectory_row
+from ..bus.buses import open_bus
+from ..bus.recorder import HEADER, Recorder, stop_on_signals, trajectory_row
 from .twins import GoldenLaw, replay
 
 
@@ -64,7 +64,7 @@ def run(args: RunOptions) -> dict:
     twin_traj = None
     rig = None
     if args.engine == "rig":
-        from impctl.host.scenario_runner import run_rig
+        from impctl.host.rig.scenario_runner import run_rig
 
         fw = user_firmware(args.firmware, int(args.rate)) if args.firmware else None
         mirror = open_bus(args.interface, args.channel) if args.interface else None
@@ -265,7 +265,7 @@ def peak_speed(traj: closedloop.Trajectory) -> float:
 
 def rig_cycles(rig) -> dict:
     """The cycle report of a run: busy T-states per tick of each board, from its tick records."""
-    from .bringup import busy_summary
+    from ..bus.bringup import busy_summary
 
     axes = []
     for node, board in rig.boards.items():
@@ -282,7 +282,7 @@ def write_outputs(out: Path, sc, traj: closedloop.Trajectory, rig, report: dict,
     """trajectory.csv, and for the rig bus.log (candump), cycles.json and timeline.png (the
     longest tick the waveforms hold); figure3.png for the figure-3 scenario; report.json
     last."""
-    from . import figures, timeline
+    from ..reports import figures, timeline
 
     out.mkdir(parents=True, exist_ok=True)
     files = [out / "trajectory.csv"]

@@ -1,6 +1,6 @@
 """``impctl sweep``: one scenario over seeds and a grid of isotropic stiffness and damping, one
-row per run, on every core or a Dask cluster (host/campaign.py), with a summary table and a
-plot."""
+row per run, on every core or a Dask cluster (host/campaigns/campaign.py), with a summary table
+and a plot."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import numpy as np
 from impctl.protocol.codec import CommandError
 from impctl.reference.scenarios import SCENARIOS
 
+from ..rig.experiments import RunOptions, run
 from . import campaign
-from .experiments import RunOptions, run
 
 SWEEPABLE = tuple(SCENARIOS)
 """Scenarios whose command a sweep may give another stiffness and damping."""
@@ -125,7 +125,7 @@ def plot(r: dict, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .figures import save_with_legend
+    from ..reports.figures import save_with_legend
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     groups = r["summary"]

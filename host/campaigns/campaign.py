@@ -14,7 +14,7 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from .recorder import held, stop_on_signals
+from ..bus.recorder import held, stop_on_signals
 
 Progress = Callable[[int, int], None]
 

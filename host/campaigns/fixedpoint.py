@@ -22,8 +22,8 @@ from impctl.reference.axis_law import HillSpec, axis_torque
 from impctl.reference.impedance import Stiffness
 from impctl.reference.params import DEFAULT_ARM
 
+from ..bus.bringup import busy_summary
 from . import campaign
-from .bringup import busy_summary
 
 
 def float_counts(axis: int, s: domain.Sample, c: golden.AxisConstants) -> float:
@@ -101,7 +101,7 @@ def float_correction(axis: int, s: domain.Sample, c: golden.AxisConstants, base:
     valley's mask ``mask`` (:func:`valley_mask`; None: the float law's own decision)."""
     from impctl.reference.locallaw import LocalModel, correction, local_coefficients
 
-    from .twins import FIRMWARE_TERMS
+    from ..rig.twins import FIRMWARE_TERMS
 
     p = s.params
     kappa, beta = local_coefficients(_command(s), s.q, DEFAULT_ARM, FIRMWARE_TERMS, mask)
@@ -382,7 +382,7 @@ def _run_workload(fw, wl: str, s: domain.Sample, period_t: int, ticks: int, core
                   else None}
     out["late_deliveries"] = h.late_deliveries
     if waves is not None:
-        from .timeline import longest_tick
+        from ..reports.timeline import longest_tick
 
         out["recorded"] = (waves, longest_tick(h.boards, first_edge)[0])
     return out
@@ -686,7 +686,7 @@ def tick_profile(recorded: dict, report: dict) -> dict:
     (``cycles(recorded=…)``), per axis the T-states its CPU was awake in it (the tick and the
     main loop's return to HALT after its tick-done), when the tick was done, and the own T per
     routine (callees excluded, the largest first), as ``impctl cycles --profile`` prints them."""
-    from . import timeline as tl
+    from ..reports import timeline as tl
 
     waves, edge = recorded["worst"]
     view = tl.tick_view(waves, edge, "worst")
@@ -720,7 +720,7 @@ def write_recorded(recorded: dict, report: dict, timeline: str | None = None,
     with its ``.full.vcd`` beside it: ``Waves.write_vcd``)."""
     from pathlib import Path
 
-    from . import timeline as tl
+    from ..reports import timeline as tl
 
     files = []
     if timeline:

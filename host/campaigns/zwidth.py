@@ -220,7 +220,7 @@ def _rig_trial(sc: Scenario, t: Trial, rate_hz: int, core: str) -> closedloop.Tr
     from impctl.firmware.golden import ParamSet
     from impctl.protocol.codec import CommandError, validate
 
-    from .scenario_runner import run_rig
+    from ..rig.scenario_runner import run_rig
 
     try:
         validate(sc.command, rate_hz)
@@ -355,7 +355,7 @@ def plot(trials: list[Trial], path: Path) -> Path:
     import matplotlib.pyplot as plt
     from matplotlib.patches import Polygon
 
-    from .figures import save_with_legend  # (it puts matplotlib on the Agg backend)
+    from ..reports.figures import save_with_legend  # (it puts matplotlib on the Agg backend)
 
     rates = sorted({t.rate_hz for t in trials if t.engine != "continuous"})
     cases = [c for c in ALL_CASES if any(t.case == c for t in trials)]

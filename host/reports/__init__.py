@@ -1,0 +1,1 @@
+"""Figures and timelines: what the runs and campaigns draw."""

@@ -45,6 +45,10 @@ def test_accuracy_k_max_is_drawn_and_reported(capsys):
     assert r["valley_mask"]["beyond_band"] == 0
     assert r["valley_mask"]["band_m"] == error_bound.EPS_E
     assert all(a["max_err_lsb_float_mask"] >= a["max_err_lsb"] for a in r["corrections"])
+    for a in r["axes"]:  # every sample within its own bound; the domain's from --k-max
+        assert 0 < a["max_ratio_to_sample_bound"] <= 1.0
+        assert a["bound_lsb"] == error_bound.bound_lsb(a["axis"], 25, 300.0)
+        assert a["bound_lsb"] < error_bound.bound_lsb(a["axis"])
     default = fixedpoint.accuracy(20, seed=2, workers=1)
     assert default["k_max_n_per_m"] == domain.K_DRAW_MAX
     assert default["hill_gain_max_n_per_m"] is None

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from impctl.emulator.harness import AxisHarness
 from impctl.firmware import domain, golden
 from impctl.firmware.build import cached
-from impctl.firmware.error_bound import bound_lsb
+from impctl.firmware.error_bound import bound_lsb, sample_bound_lsb
 from impctl.firmware.safety import FLAG_ARM
 from impctl.host.campaigns.fixedpoint import float_counts
 from impctl.protocol.codec import Encoder
@@ -198,13 +198,16 @@ def test_saturation_rate_and_torque_limits(h):
 
 
 def test_golden_vs_float_within_the_derived_bound():
+    """Every sample's error within the bound at its own magnitudes (its extension, K, forces,
+    hills, damping and speed: error_bound.sample_bound_lsb), and that within the domain's."""
     rng = np.random.default_rng(11)
     errs: dict[int, list[float]] = {1: [], 2: [], 3: []}
     for i in range(2000):
         s = domain.draw(rng, edge=(i % 5 == 0))
         for n in (1, 2, 3):
-            errs[n].append(abs(golden.tick(n, s.inp, s.params, C).counts
-                               - float_counts(n, s, C)))
+            err = abs(golden.tick(n, s.inp, s.params, C).counts - float_counts(n, s, C))
+            errs[n].append(err)
+            assert err <= sample_bound_lsb(n, s, 25) <= bound_lsb(n), (i, n, err)
     for n in (1, 2, 3):
         assert max(errs[n]) <= bound_lsb(n)
         # The project's target is 2 LSB at the stiffest K; it holds at the 99th percentile.

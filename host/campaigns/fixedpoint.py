@@ -139,7 +139,7 @@ def _accuracy_chunk(item: tuple) -> tuple[int, list[list[float]], dict]:
     rng = np.random.default_rng([seed, j])
     errs: list[list[float]] = [[], [], [], [], [], []]
     masks = {"near_edge": 0, "firmware_decided": 0, "beyond_band": 0,
-             "own_max_err_lsb": [0.0, 0.0, 0.0]}
+             "own_max_err_lsb": [0.0, 0.0, 0.0], "bound_ratio_max": [0.0, 0.0, 0.0]}
     mismatches = 0
     for k in range(n):
         s = _draw(rng, (j * chunk + k) % 10 == 0, k_max)
@@ -150,7 +150,10 @@ def _accuracy_chunk(item: tuple) -> tuple[int, list[list[float]], dict]:
             g = golden.tick(a, s.inp, s.params, c)
             if dac != g.dac:
                 mismatches += 1
-            errs[a - 1].append(abs(g.counts - float_counts(a, s, c)))
+            err = abs(g.counts - float_counts(a, s, c))
+            errs[a - 1].append(err)
+            ratio = err / error_bound.sample_bound_lsb(a, s, rate_hz)  # its own bound
+            masks["bound_ratio_max"][a - 1] = max(masks["bound_ratio_max"][a - 1], ratio)
             if not c.local_n:
                 continue
             if mask is None:  # X is the same on every axis: the mask once a sample
@@ -207,7 +210,10 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
     ``samples`` whole-tick inputs in chunks of ``chunk`` on ``workers`` processes (default
     every core) or a Dask ``scheduler``: the same figures for any of them. ``k_max`` (N/m):
     the stiffness's row sums and the hills' gains drawn up to it (None: the domain's default
-    draw, row sums up to K_DRAW_MAX and hills up to HILL_PEAK_MAX whatever their gain)."""
+    draw, row sums up to K_DRAW_MAX and hills up to HILL_PEAK_MAX whatever their gain). Per
+    axis of the full law: the first-order bound over that domain (``bound_lsb``,
+    error_bound.bound_lsb) and the largest ratio of a sample's error to its own bound
+    (error_bound.sample_bound_lsb: at most 1 by derivation)."""
     if k_max is not None and not 0 < k_max <= domain.K_MAX:
         raise ValueError(f"k_max: {k_max} N/m out of range (0, {domain.K_MAX:g}]")
     items = [(seed, j, min(chunk, samples - j * chunk), rate_hz, core, chunk, k_max)
@@ -226,6 +232,7 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
     mismatches = 0
     masks = {"near_edge": 0, "firmware_decided": 0, "beyond_band": 0}
     own_max = [0.0, 0.0, 0.0]
+    ratio = [0.0, 0.0, 0.0]
     for m, e, mk in results:
         mismatches += m
         for i in range(6):
@@ -233,6 +240,7 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
         for name in masks:
             masks[name] += mk[name]
         own_max = [max(a, b) for a, b in zip(own_max, mk["own_max_err_lsb"], strict=True)]
+        ratio = [max(a, b) for a, b in zip(ratio, mk["bound_ratio_max"], strict=True)]
 
     def summary(n: int, e: list[float]) -> dict:
         e = np.array(e)
@@ -246,7 +254,10 @@ def accuracy(samples: int, seed: int, rate_hz: int = DEFAULT_RATE_HZ, core: str 
            "local_n": golden.AxisConstants(rate_hz=rate_hz).local_n,
            "k_max_n_per_m": domain.K_DRAW_MAX if k_max is None else k_max,
            "hill_gain_max_n_per_m": k_max, "mismatches_vs_golden": mismatches,
-           "axes": [summary(n, errs[n - 1]) for n in AXES], "interrupted": interrupted}
+           "axes": [summary(n, errs[n - 1])
+                    | {"bound_lsb": error_bound.bound_lsb(n, rate_hz, k_max),
+                       "max_ratio_to_sample_bound": ratio[n - 1]} for n in AXES],
+           "interrupted": interrupted}
     if errs[3]:  # the local loop's corrections: against the float two-rate law
         out["corrections"] = [summary(n, errs[3 + n - 1]) | {"max_err_lsb_float_mask": m}
                               for n, m in zip(AXES, own_max, strict=True)]
@@ -661,10 +672,12 @@ def format_accuracy(r: dict) -> str:
     lines = [f"accuracy: {r['samples']} whole-tick samples (seed {r['seed']}), stiffest K "
              f"{r['k_max_n_per_m']:g} N/m{hills}: {r['mismatches_vs_golden']} mismatches vs "
              f"golden",
-             "  axis  max LSB  p99 LSB  mean LSB   max error"]
+             "  axis  max LSB  p99 LSB  mean LSB   max error      bound LSB  "
+             "worst / own bound"]
     for a in r["axes"]:
         lines.append(f"  {a['axis']:4d} {a['max_err_lsb']:8.3f} {a['p99_err_lsb']:8.3f} "
-                     f"{a['mean_err_lsb']:9.3f}   {a['max_err_nm']:.4f} {a['unit']}")
+                     f"{a['mean_err_lsb']:9.3f}   {a['max_err_nm']:.4f} {a['unit']:<4s}  "
+                     f"{a['bound_lsb']:9.1f}  {a['max_ratio_to_sample_bound']:17.3f}")
     if "corrections" in r:
         lines.append(f"  the local loop's corrections ({r['local_n']} a tick; one per sample "
                      f"and axis), against the float two-rate law:")

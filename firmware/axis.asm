@@ -109,10 +109,10 @@ tc_jump:
         ex (sp), hl
         ret
 
+        INCLUDE "math.asm"               ; first: its macros (MUL16S) serve the handlers
         INCLUDE "law.asm"
         INCLUDE "local.asm"
         INCLUDE "hill.asm"
-        INCLUDE "math.asm"
         INCLUDE "node.asm"
         INCLUDE "can.asm"
         CAN_SEND_FIXED can_send_js, DLC_JOINT_STATE

@@ -87,7 +87,7 @@ il_aged:
         ld de, (l_dq)
         call sub_sat16                  ; D = sat16(N dw - dq_base)
         ld de, (l_bc)
-        call mul16s
+        MUL16S                          ; bc D, inline
         push de
         push hl                         ; bc D
         ld hl, 0
@@ -95,10 +95,10 @@ il_aged:
         ld e, l
         ld a, (l_age)
         cp LOCAL_STALE
-        jr nc, il_sum                   ; stale base: no stiffness correction
+        jp nc, il_sum                   ; stale base: no stiffness correction
         ld hl, (l_dqs)
         ld de, (l_kc)
-        call mul16s                     ; kc (q - q_base)
+        MUL16S                          ; kc (q - q_base), inline
 il_sum:
         pop bc
         or a

@@ -69,23 +69,9 @@ MQ_OPERANDS MACRO
         push de
         ENDM
 
-; ---------------------------------------------------------------------------------------------
-; mul16s -- signed 16 x 16 -> 32 multiply by signed quarter squares, registers and stack only
-;   (re-entrant: an interrupt handler may call it).
-;   a = 256 ah + al, b = 256 bh + bl with ah, bh signed and al, bl unsigned bytes:
-;   a b = al bl + 256 (ah bl + bh al) + 65536 ah bh. Each byte product X Y is read as
-;   S[p][m] - D[p][n] (m = (x + y) >> 1, p its parity, n = m - y; x, y = X, Y + 128 for a
-;   signed byte) from the generated mq_tab, whose tables bake in the sign offsets and a bias
-;   (+32768 on ah bl and bh al, -256 on ah bh: the biases cancel in the 32-bit sum) so that
-;   no sign correction and no sign extension is needed.
-;   in:       HL = a, DE = b
-;   out:      DE:HL = a * b (exact)
-;   clobbers: AF, BC
-;   T-states: 669 to 677 including the CALL (measured; 2 more per byte pair of odd sum)
-;   stack:    4 bytes besides the return address
-; ---------------------------------------------------------------------------------------------
-mul16s:
-        MQ_OPERANDS
+; MQ_LOW -- mul16s's first byte product, al bl (S0, D0), and the second's setup: A = ah',
+;   B = byte 0 of the product, DE = al bl >> 8 (after MQ_OPERANDS).  clobbers: AF, DE, HL
+MQ_LOW  MACRO
         ld a,e                  ; ---- al * bl (S0, D0) -> DE
         MQ_PAGE MQ_S0
         ld e,(hl)
@@ -101,7 +87,11 @@ mul16s:
         ld b,e                  ; B = byte 0 of the product
         ld e,d
         ld d,0
-mul_x:
+        ENDM
+
+; MQ_HIGH -- the rest of mul16s from its second byte product: DE:HL = the product, the
+;   words MQ_OPERANDS pushed taken off the stack.  clobbers: AF, BC
+MQ_HIGH MACRO
         MQ_PAGE MQ_S1
         MQ_ADD
         MQ_N
@@ -137,6 +127,33 @@ mul_x:
         MQ_N
         MQ_SUB
         pop hl
+        ENDM
+
+; MUL16S -- mul16s inline, for an interrupt handler's products (no CALL and RET: 27 T).
+;   in: HL = a, DE = b;  out: DE:HL = a b;  clobbers: AF, BC;  stack: 4 bytes
+MUL16S  MACRO
+        MQ_OPERANDS
+        MQ_LOW
+        MQ_HIGH
+        ENDM
+
+; ---------------------------------------------------------------------------------------------
+; mul16s -- signed 16 x 16 -> 32 multiply by signed quarter squares, registers and stack only
+;   (re-entrant: an interrupt handler may call it).
+;   a = 256 ah + al, b = 256 bh + bl with ah, bh signed and al, bl unsigned bytes:
+;   a b = al bl + 256 (ah bl + bh al) + 65536 ah bh. Each byte product X Y is read as
+;   S[p][m] - D[p][n] (m = (x + y) >> 1, p its parity, n = m - y; x, y = X, Y + 128 for a
+;   signed byte) from the generated mq_tab, whose tables bake in the sign offsets and a bias
+;   (+32768 on ah bl and bh al, -256 on ah bh: the biases cancel in the 32-bit sum) so that
+;   no sign correction and no sign extension is needed.
+;   in:       HL = a, DE = b
+;   out:      DE:HL = a * b (exact)
+;   clobbers: AF, BC
+;   T-states: 669 to 677 including the CALL (measured; 2 more per byte pair of odd sum)
+;   stack:    4 bytes besides the return address
+; ---------------------------------------------------------------------------------------------
+mul16s:
+        MUL16S
         ret
 
 ; ---------------------------------------------------------------------------------------------
@@ -153,7 +170,8 @@ mul16s_hi:
         ld a,b                  ; A = ah'
         ld b,0                  ; byte 0: al bl taken as 0
         ld de,0
-        jp mul_x
+        MQ_HIGH
+        ret
 
 ; ---------------------------------------------------------------------------------------------
 ; mulk -- signed 16-bit x times a build constant k (0 < k < 2^15) by table: for

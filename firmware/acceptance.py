@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass, field
 
 from crccheck.crc import Crc8SaeJ1850
-from impctl.protocol.codec import ALIVE_MOD, B_LSB, ELIM_LSB, F_LSB, K_LSB, crc8
+from impctl.protocol.codec import ALIVE_MOD, B_LSB, ELIM_LSB, F_LSB, K_LSB, crc8, elim_counts
 from impctl.protocol.limits import DEFAULT_RATE_HZ
 from impctl.protocol.paramset import FLAG_GRAVITY, FLAG_OBS0, FLAG_OBS1, PARAM_RECORDS, s16
 
@@ -70,7 +70,7 @@ def limits(rate_hz: int = DEFAULT_RATE_HZ) -> dict[str, int]:
         "K_ROW": round(render.k_max / K_LSB),  # Σ|k_ij| of a row
         "B_MIN": math.ceil(render.b_min / B_LSB),
         "B": round(render.b_max / B_LSB),
-        "ELIM": min(2047, round(domain.ELIM_MAX / ELIM_LSB)),
+        "ELIM": elim_counts(domain.ELIM_MAX),
         "F": round(domain.F_MAX / F_LSB),
         "IOTA_MIN": domain.hill_counts(domain.HILL_R[1], 0.0)[0],
         "IOTA_MAX": domain.hill_counts(domain.HILL_R[0], 0.0)[0],

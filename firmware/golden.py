@@ -266,7 +266,7 @@ def constants_for_include(c: AxisConstants) -> dict[str, int]:
         "LOCAL_N": c.local_n, "LOCAL_NS": max(1, c.local_n),
         "LOCAL_LOG2N": max(1, c.local_n).bit_length() - 1, "LOCAL_STEP": c.local_step_16t,
         "LOCAL_STALE": LOCAL_STALE * max(1, c.local_n), "LOCAL_DW_MAX": LOCAL_DW_MAX,
-        "LOCAL_SH": c.local_shift,
+        "LOCAL_SH": c.local_shift, "LOCAL_FRAC": LOCAL_FRAC,
         **{f"LOCAL_KC{a}": c.local_kc_k(a) for a in AXES},
         **{f"LOCAL_BC{a}": c.local_bc_k(a) for a in AXES},
     }
@@ -488,7 +488,8 @@ def output(axis: int, inp: TickInputs, p: ParamSet, c: AxisConstants, t: TickTra
 def limit_write(counts: int, prev: int, p: ParamSet) -> int:
     """One DAC write's limits (every write, the full law's and each correction's): the rate
     limit against the previous write first, then the torque limit, so the output never
-    exceeds the torque limit. ``counts`` within ±4096."""
+    exceeds the torque limit. ``counts`` any s16 (the firmware saturates the change from
+    ``prev``: with |prev| and the torque limit ≤ 2047 the output is the same)."""
     rl = max(0, min(4095, p.rate_limit))
     counts = max(prev - rl, min(prev + rl, counts))
     tl = max(0, min(2047, p.torque_limit))
@@ -570,12 +571,11 @@ def correction(b: LocalBase, q: int, q_prev: int, prev: int, p: ParamSet,
                c: AxisConstants) -> int:
     """One correction of the local loop (isr_local), DAC counts − 2048: the base less
     rnd10(kc (q − q_base) + bc (N dw − dq_base)) (LOCAL_FRAC), dw = q − q_prev the window's
-    (clamped to ±LOCAL_DW_MAX), kc taken as 0 on a stale base, then ±4096 and the write's
-    limits against the previous write ``prev``."""
+    (clamped to ±LOCAL_DW_MAX), kc taken as 0 on a stale base, then the write's limits
+    against the previous write ``prev``."""
     dq_s = s16((q - b.q) & 0xFFFF)
     dw = max(-LOCAL_DW_MAX, min(LOCAL_DW_MAX, s16((q - q_prev) & 0xFFFF)))
     d = sat16(dw * max(1, c.local_n) - b.dq)
     kc = 0 if b.age >= LOCAL_STALE * max(1, c.local_n) else b.kc
     corr = rnd16s(sat32(kc * dq_s + b.bc * d), LOCAL_FRAC)
-    out = max(-4096, min(4096, sat16(b.base - corr)))
-    return limit_write(out, prev, p)
+    return limit_write(sat16(b.base - corr), prev, p)

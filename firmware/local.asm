@@ -8,7 +8,7 @@
 ; interrupt samples the own encoder and, with LOCAL_N corrections a tick, writes the last
 ; full-law command corrected by kc and bc for the motion since its sample:
 ;
-;   counts = limits(base - rnd10(kc (q - q_base) + bc (N dw - dq_base)))
+;   counts = limits(base - rnd_F(kc (q - q_base) + bc (N dw - dq_base)))
 ;
 ; dw the encoder difference over the window since the previous sample (the Z-80 has no
 ; divide: the window is fixed), dq_base the full law's own difference over its tick. Every
@@ -108,18 +108,11 @@ il_sum:
         adc hl, bc
         ex de, hl
         call pe, add32_ovf
-        call rnd10                      ; the correction, DAC counts (golden.LOCAL_FRAC)
+        call rnd_frac                   ; the correction, DAC counts (math.asm)
         ex de, hl
         ld hl, (l_base)
         call sub_sat16                  ; s = sat16(base - correction)
-        ld de, (prev_counts)            ; the write's limits (limit_out's, with the change
-        call sub_sat16                  ; saturated instead of s clamped to +-4096 first:
-        ld de, (l_rl)                   ; the same output, as |prev| <= 2047 and the torque
-        call clamp16                    ; limit <= 2047 leave no rate-limited value beyond
-        ld de, (prev_counts)            ; 4096 that the torque limit passes)
-        add hl, de
-        ld de, (l_tl)
-        call clamp16
+        call limit_out
         ld (l_counts), hl
         ld (prev_counts), hl
         ld de, 2048
@@ -141,14 +134,15 @@ il_prev:
 
 ; ---------------------------------------------------------------------------------------------
 ; limit_out -- one DAC write's limits (golden.limit_write): the rate limit against the
-;   previous write, then the torque limit (the output never exceeds it).
-;   in: HL (+-4096), prev_counts, l_rl (0..4095), l_tl (0..2047);  out: HL
-;   clobbers: AF, DE;  T-states: about 230
+;   previous write, then the torque limit (the output never exceeds it). The change from the
+;   previous write saturates: as |prev| <= 2047 and the torque limit <= 2047, a saturated
+;   change gives the output an exact one would.
+;   in: HL (s16), prev_counts, l_rl (0..4095), l_tl (0..2047);  out: HL
+;   clobbers: AF, DE;  T-states: about 250
 ; ---------------------------------------------------------------------------------------------
 limit_out:
         ld de, (prev_counts)
-        or a
-        sbc hl, de                      ; the change from the previous write
+        call sub_sat16                  ; the change from the previous write
         ld de, (l_rl)
         call clamp16
         ld de, (prev_counts)

@@ -402,6 +402,9 @@ rnd16:  ld a,h
 rnd10:  RND_RIGHT 2, 252, 2     ; bits 31 .. 25 not all equal: does not fit
 rnd11:  RND_RIGHT 4, 248, 3     ; bits 31 .. 26 not all equal: does not fit
 rnd12:  RND_RIGHT 8, 240, 4     ; bits 31 .. 27 not all equal: does not fit
+rnd_frac:                       ; rnd_F, F = LOCAL_FRAC (golden.LOCAL_FRAC, 10..12): the local
+        RND_RIGHT 1 << (LOCAL_FRAC - 9), 256 - (1 << (LOCAL_FRAC - 8)), LOCAL_FRAC - 8
+                                ; loop's correction, kc and bc being in 2^-F DAC counts
 rk_carry:                       ; DE += 1 after a rounding carry; on 7FFFh -> 8000h the
         inc e                   ; sum overflowed: return from the rnd routine with 7FFFh
         ret nz

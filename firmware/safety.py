@@ -44,8 +44,8 @@ LOCAL_COEF_T = 15_000
 """T-states the local loop's coefficients may take after the deadline (local_coef: at most
 14 016 T measured, on axis 2 for a full K with no component clamped; tests/test_local.py)."""
 LOCAL_ISR_T = 3_100
-"""T-states one correction's interrupt takes (isr_local: 2 665 to 2 871 T from its sample to
-its DAC write measured by impctl cycles, 2 916 T called whole)."""
+"""T-states one correction's interrupt takes (isr_local: 2 633 to 2 881 T from its sample to
+its DAC write measured by impctl cycles, 2 926 T called whole)."""
 HB_ACTIVATE = 1
 """HEARTBEAT STATE bit: adopt the committed set at the next tick. The supervisor sets it once
 every axis reports the set committed, so that all three switch at the same tick (the force is

@@ -62,10 +62,20 @@ def _isotropic(b: np.ndarray) -> float:
     return float(b[0, 0])
 
 
+def k_counts(k: float) -> int:
+    """A stiffness entry (N/m) as the wire carries it: toward zero, so row sums never grow."""
+    return int(math.floor(abs(k) / K_LSB) * math.copysign(1, k))
+
+
+def elim_counts(elim: float | None) -> int:
+    """The error clamp (m; None: the largest) as the wire carries it: rounded, at most 2047."""
+    return min(2047, round((elim or limits.ELIM_MAX) / ELIM_LSB))
+
+
 def elim_max_for(row_sum: float) -> float:
     """The largest error clamp (m) the wire carries that a row of |K| summing to ``row_sum``
     N/m may pull with (row · clamp ≤ limits.KE_MAX, both as the boards hold them)."""
-    row_q = math.floor(row_sum / K_LSB) * K_LSB
+    row_q = k_counts(row_sum) * K_LSB
     if row_q <= 0:
         return limits.ELIM_MAX
     return min(limits.ELIM_MAX, math.floor(limits.KE_MAX / row_q / ELIM_LSB) * ELIM_LSB)
@@ -95,8 +105,8 @@ def validate(cmd: ImpedanceCommand, rate_hz: int = DEFAULT_RATE_HZ) -> None:
     if not 0.0 < elim <= limits.ELIM_MAX:
         raise CommandError(f"error limit: {elim:g} m is outside (0, {limits.ELIM_MAX:g}]")
     # as the boards hold them: K toward zero in counts, the clamp rounded to its counts
-    rows_q = np.sum(np.floor(np.abs(k) / K_LSB), axis=1) * K_LSB
-    elim_q = min(2047, round(elim / ELIM_LSB)) * ELIM_LSB
+    rows_q = np.array([sum(abs(k_counts(v)) for v in row) for row in k]) * K_LSB
+    elim_q = elim_counts(elim) * ELIM_LSB
     if float(rows_q.max()) * elim_q > limits.KE_MAX + 1e-9:
         raise CommandError(f"error limit: {elim:g} m with a row of |K| of {rows.max():g} N/m "
                            f"pulls {rows_q.max() * elim_q:.1f} N, past the law's "
@@ -129,13 +139,12 @@ def params_from_command(cmd: ImpedanceCommand, rate_limit: int = 4095,
     validate(cmd, rate_hz)
     q14 = [max(-32768, min(32767, round(v / X_LSB))) for v in cmd.x0]
     k = np.asarray(cmd.k, float)
-    kq = [int(math.floor(abs(v) / K_LSB) * math.copysign(1, v)) for v in
-          (k[0, 0], k[1, 1], k[2, 2], k[0, 1], k[0, 2], k[1, 2])]
+    kq = [k_counts(v) for v in (k[0, 0], k[1, 1], k[2, 2], k[0, 1], k[0, 2], k[1, 2])]
     b = _isotropic(cmd.b)
     f = np.asarray(cmd.force, float) + b * np.asarray(cmd.v0, float)
     p = paramset.ParamSet(
         x0=tuple(q14), k_diag=tuple(kq[:3]), k_off=tuple(kq[3:]), b=round(b / B_LSB),
-        elim=min(2047, round((cmd.error_limit or limits.ELIM_MAX) / ELIM_LSB)),
+        elim=elim_counts(cmd.error_limit),
         force=tuple(round(v / F_LSB) for v in f), rate_limit=rate_limit,
         torque_limit=torque_limit,
     )

@@ -192,14 +192,14 @@ def test_the_error_clamp_the_host_accepts_is_the_one_the_firmware_accepts(k):
     from dataclasses import replace
 
     from impctl.firmware.acceptance import within_limits
-    from impctl.protocol.codec import ELIM_LSB, elim_max_for
+    from impctl.protocol.codec import ELIM_LSB, elim_counts, elim_max_for
 
     b = 100.0
     for elim, ok in ((elim_max_for(k), True), (elim_max_for(k) + ELIM_LSB, False)):
         cmd = ImpedanceCommand(x0=np.array([0.5, 0.0, 0.5]), k=isotropic(k), b=isotropic(b),
                                error_limit=elim)
         p = params_from_command(replace(cmd, error_limit=0.001))  # the set, unvalidated clamp
-        p.elim = min(2047, round(elim / ELIM_LSB))
+        p.elim = elim_counts(elim)
         firmware = within_limits(p.to_bytes())
         try:
             validate(cmd)

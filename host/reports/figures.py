@@ -20,7 +20,12 @@ def save_with_legend(fig, handles: list, path: Path, dpi: int, top: float = 0.95
     default; the plot area below ``top``), saved to ``path`` (folders made) and closed."""
     fig.legend(handles=handles, loc="upper center", ncol=ncol or len(handles), fontsize=8,
                frameon=False)
-    fig.tight_layout(rect=(0, 0, 1, top))
+    return save(fig, path, dpi, rect=(0, 0, 1, top))
+
+
+def save(fig, path: Path, dpi: int = 110, rect: tuple | None = None) -> Path:
+    """``fig`` laid out (within ``rect``), saved to ``path`` (folders made) and closed."""
+    fig.tight_layout(**({"rect": rect} if rect else {}))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
@@ -75,12 +80,7 @@ def figure1(out: Path) -> list[Path]:
         _draw_linkage(ax, q, scale)
         ax.set_title(f"({label}) q = " + ", ".join(f"{np.degrees(a):.0f}°" for a in q))
     fig.suptitle("1:2:3 linkage of uniform rods, end point fixed at (2.5, 3.0)")
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "figure1.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [save(fig, out / "figure1.png")]
 
 
 def figure2(out: Path) -> list[Path]:
@@ -110,12 +110,7 @@ def figure2(out: Path) -> list[Path]:
         ax.set_ylabel("z (m)")
         ax.set_title(title)
     fig.suptitle("Isopotential contours (J) in the vertical plane y = 0")
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "figure2.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return [path]
+    return [save(fig, out / "figure2.png")]
 
 
 def figure3_plot(traj, scenario, path: Path, interval_s: float = 0.1) -> Path:
@@ -145,8 +140,4 @@ def figure3_plot(traj, scenario, path: Path, interval_s: float = 0.1) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(loc="lower left", fontsize=8)
     ax.set_title(f"Target acquisition with an invader, every {interval_s * 1000:.0f} ms")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, path)

@@ -224,4 +224,6 @@ def joints_for(x: Array, arm: ArmParams = DEFAULT_ARM) -> Array:
     """The joint vector that places the end point at ``x`` (for setting up initial states only)."""
     dx, dy, dz = x[0], x[1], x[2] - arm.base_height
     r = float(np.sqrt(dx * dx + dy * dy + dz * dz))
-    return np.array([np.arctan2(dy, dx), np.arcsin(dz / r), r])
+    # the elevation by atan2, not asin(dz / r): near the vertical axis asin loses the
+    # horizontal offset (√ε of it), and forward(joints_for(x)) strayed from x by 3 nm
+    return np.array([np.arctan2(dy, dx), np.arctan2(dz, np.hypot(dx, dy)), r])

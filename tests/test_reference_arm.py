@@ -1,7 +1,7 @@
 """The float model of the spherical arm and of the planar linkage."""
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from impctl.reference import planar, spherical
 from impctl.reference.params import DEFAULT_ARM, GRAVITY
@@ -122,6 +122,7 @@ def test_gravity_holds_arm_at_rest():
 
 
 @given(st.floats(-0.9, 0.9), st.floats(-0.9, 0.9), st.floats(0.5, 1.0))
+@example(0.0, 2.884736331707586e-09, 1.0)  # over the base: asin lost the 3 nm offset
 def test_joints_for_inverts_forward(x, y, z):
     xyz = np.array([x, y, z])
     if np.linalg.norm(xyz - [0, 0, DEFAULT_ARM.base_height]) < 0.3:
